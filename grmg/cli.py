@@ -1,0 +1,150 @@
+"""`grmg`: the command line of GR-MG Workbench.
+
+Each subcommand is a small function over the library; heavy imports happen inside them so that
+`grmg --help` and `grmg tasks` stay instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
+
+
+def _cmd_tasks(args: argparse.Namespace) -> int:
+    from grmg.sim.tasks import TASKS
+
+    if args.json:
+        print(json.dumps([t.to_json() for t in TASKS.values()], indent=1))
+        return 0
+    print(f"{len(TASKS)} tasks (name: training instructions)")
+    for t in TASKS.values():
+        print(f"  {t.name:30s} {' | '.join(t.instructions)}")
+    return 0
+
+
+def _make_agent_factory(name: str):
+    if name == "expert":
+        from grmg.sim.expert import ExpertAgent
+
+        return ExpertAgent
+    if name == "random":
+        from grmg.rollout.agents import RandomAgent
+
+        return RandomAgent
+    raise SystemExit(f"grmg eval: unknown agent {name!r} (choose expert or random)")
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from grmg.rollout.chains import evaluate
+    from grmg.sim.variants import get_variant
+
+    try:
+        get_variant(args.variant)
+    except ValueError as e:
+        raise SystemExit(f"grmg eval: {e}") from None
+    if args.chains < 1:
+        raise SystemExit(f"grmg eval: --chains must be at least 1, got {args.chains}")
+    report = evaluate(
+        _make_agent_factory(args.agent),
+        variant=args.variant.upper(),
+        chains=args.chains,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        progress=not args.quiet,
+    )
+    data = report.to_json()
+    if args.out:
+        Path(args.out).write_text(json.dumps(data, indent=1))
+    if args.json:
+        print(json.dumps({k: v for k, v in data.items() if k != "results"}, indent=1))
+    else:
+        print(report.table())
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import cv2
+
+    from grmg.sim.env import EnvConfig, TabletopEnv
+    from grmg.sim.variants import VARIANTS
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    variants = list(VARIANTS) if args.variant == "all" else [args.variant.upper()]
+    for v in variants:
+        env = TabletopEnv(EnvConfig(variant=v, image_size=args.size))
+        obs = env.reset(args.seed)
+        for cam, img in obs.images.items():
+            path = out / f"variant_{v}_{cam}.png"
+            cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+            print(f"wrote {path}")
+        env.close()
+    return 0
+
+
+def _cmd_workbench(args: argparse.Namespace) -> int:
+    print(
+        "The browser workbench (viser teleoperation, recording and labelling) is not built yet: it is\n"
+        "issue #4 and needs the episode store (#3). What exists today is the simulated benchmark.\n"
+        "Rendering the default scene headless instead, so you can see what the workbench will drive:"
+    )
+    args.variant, args.seed = args.variant or "A", 0
+    _cmd_render(args)
+    print("Try also: grmg tasks | grmg eval --agent expert --variant D --chains 20")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="grmg",
+        description="GR-MG Workbench: collect, label and learn from partially-annotated robot data.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("workbench", help="the browser workbench (not built yet: renders the scene instead)")
+    p.add_argument("--variant", default="A", help="scene variant A-D (default A)")
+    p.add_argument("--out", default="grmg-preview", help="folder for the rendered camera images")
+    p.add_argument("--size", type=int, default=256, help="image size in pixels")
+    p.set_defaults(func=_cmd_workbench)
+
+    p = sub.add_parser("tasks", help="list the benchmark's tasks and their instructions")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=_cmd_tasks)
+
+    p = sub.add_parser(
+        "eval",
+        help="CALVIN-style chain evaluation of an agent",
+        description="Run an agent through chains of 5 feasible tasks (each given only after the previous "
+        "succeeded) and report the success rate of 1..5 tasks in a row and the average length.",
+    )
+    p.add_argument("--agent", default="expert", choices=["expert", "random"], help="which agent to evaluate")
+    p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
+    p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")
+    p.add_argument("--max-steps", type=int, default=150, help="control steps allowed per subtask (default 150 = 15 s)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+    p.add_argument("--out", help="also write the full report with every chain to this JSON file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("render", help="render the static and wrist cameras of a scene variant to PNG")
+    p.add_argument("--variant", default="all", help="A-D or all (default all)")
+    p.add_argument("--seed", type=int, default=0, help="reset seed")
+    p.add_argument("--size", type=int, default=256, help="image size in pixels")
+    p.add_argument("--out", default="grmg-preview", help="output folder")
+    p.set_defaults(func=_cmd_render)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Closed-loop agents and CALVIN-style chain evaluation."""

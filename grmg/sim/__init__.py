@@ -1,0 +1,1 @@
+"""MuJoCo tabletop benchmark: scene, EE controller, tasks, scripted expert. No torch here."""

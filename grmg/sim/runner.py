@@ -1,0 +1,64 @@
+"""The agent interface, and running one subtask closed-loop: the unit that chain evaluation,
+play and data generation are built from.
+
+An agent is told each subtask's instruction (and, for privileged agents such as the scripted
+expert, the task and the environment), then asked for one 7-D action per control step. Learned
+agents must only use the instruction and the observation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from grmg.sim.env import Observation, TabletopEnv
+from grmg.sim.tasks import Task
+
+
+class Agent(Protocol):
+    name: str
+
+    def start_task(self, task: Task, instruction: str, env: TabletopEnv) -> None: ...
+
+    def act(self, obs: Observation) -> np.ndarray: ...
+
+
+DEFAULT_MAX_STEPS = 150  # 15 s at 10 Hz, CALVIN's 360 steps at 30 Hz give 12 s
+
+StepCallback = Callable[[Observation, np.ndarray], None]
+
+
+@dataclass
+class SubtaskResult:
+    task: str
+    instruction: str
+    success: bool
+    steps: int
+
+
+def run_subtask(
+    env: TabletopEnv,
+    agent: Agent,
+    task: Task,
+    instruction: str | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    on_step: StepCallback | None = None,
+    obs: Observation | None = None,
+) -> SubtaskResult:
+    """Let ``agent`` act until the task's success predicate holds or ``max_steps`` pass.
+    ``on_step(obs, action)`` sees every observation with the action taken from it."""
+    instruction = instruction or task.instructions[0]
+    start = env.world_state()
+    obs = obs or env.observe()
+    agent.start_task(task, instruction, env)
+    for step in range(1, max_steps + 1):
+        action = agent.act(obs)
+        if on_step is not None:
+            on_step(obs, action)
+        obs = env.step(action)
+        if task.success(start, env.world_state()):
+            return SubtaskResult(task.name, instruction, True, step)
+    return SubtaskResult(task.name, instruction, False, max_steps)

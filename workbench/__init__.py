@@ -1,0 +1,1 @@
+"""The browser workbench (viser). It depends on grmg; grmg never imports it."""
