@@ -25,7 +25,7 @@ from grmg.sim.scene import (
     KNOB_OFFSET,
     KNOB_Z,
 )
-from grmg.sim.tasks import PUSH_DISTANCE, Task
+from grmg.sim.tasks import PUSH_DISTANCE, PUSHER_OFFSET, Task
 from grmg.sim.world import drawer_place_point, held_block, stacked_pairs
 
 OPEN, CLOSED = 1.0, 0.0
@@ -148,12 +148,20 @@ def _push(m: _Motion, color: str, sign: int) -> Actions:
     m.gripper = CLOSED
     b = _block(m.env, color)
     yaw = np.pi / 2  # closed fingers present their wide side along the push
-    start = b.pos[:2] + [0.0, -sign * 0.055] + m.jitter()
+    start = b.pos[:2] + [0.0, -sign * PUSHER_OFFSET] + m.jitter()
     yield from m.goto([*start, m.style.approach_z], yaw, tol=0.008)
     yield from m.goto([*start, 0.018], yaw, tol=0.005)
-    end_y = b.pos[1] + sign * (PUSH_DISTANCE - BLOCK_HALF - 0.01 + 0.008)
-    yield from m.goto([start[0], end_y, 0.018], yaw, tol=0.004, speed=min(m.style.speed, 0.03))
-    yield from m.goto([start[0], end_y - sign * 0.02, 0.02], yaw, tol=0.006)
+    # closed loop on the block: keep the fingers 1 cm "inside" its current near face until it has
+    # travelled the push distance, so its sliding and turning cannot make the push fall short
+    y0 = b.pos[1]
+    speed = min(m.style.speed, 0.03)
+    for _ in range(40):
+        now = _block(m.env, color).pos
+        if (now[1] - y0) * sign >= PUSH_DISTANCE - 0.005:
+            break
+        yield m._action(np.array([now[0], now[1] - sign * (BLOCK_HALF + 0.01 - 0.01), 0.018]), yaw, speed)
+    pos = m.env.ee_pose()[0]
+    yield from m.goto([pos[0], pos[1] - sign * 0.02, 0.02], yaw, tol=0.006)
     yield from m.rise(yaw)
 
 

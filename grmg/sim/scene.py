@@ -220,12 +220,12 @@ def scene_xml(variant: Variant, render: RenderSettings = RenderSettings()) -> st
   <asset>
     <texture name="table" type="2d" builtin="{variant.table_texture}" width="256" height="256"
       rgb1="{_fmt(*variant.table_rgb1)}" rgb2="{_fmt(*variant.table_rgb2)}"/>
-    <material name="table" texture="table" texrepeat="6 6" reflectance="0.05"/>
+    <material name="table" texture="table" texrepeat="6 6"/>
     <material name="lamp" emission="0"/>
   </asset>
   <worldbody>
     <light name="key" pos="{_fmt(*variant.light_pos)}" dir="{_fmt(*(-np.array(variant.light_pos) + [0.45, 0, 0]))}"
-      diffuse="{_fmt(*variant.light_rgb)}" directional="true" castshadow="false"/>
+      diffuse="{_fmt(*variant.light_rgb)}" directional="true" castshadow="{str(not render.fast).lower()}"/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.2 0.2 0.22 1" contype="0" conaffinity="0"/>
     <geom name="table" type="box" pos="0.35 0 -0.025" size="0.6 0.62 0.025" material="table"
       contype="1" conaffinity="3"/>

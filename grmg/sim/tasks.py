@@ -28,7 +28,8 @@ from grmg.sim.world import (
 
 PUSH_DISTANCE = 0.10  # the expert pushes this far; success needs PUSH_SUCCESS
 PUSH_SUCCESS = 0.07
-PUSH_Y_LIMIT = 0.17  # a pushed block must stay within |y - region centre| <= this
+PUSH_Y_LIMIT = 0.17  # |y| of a pushed block and of the pusher: clear of the furniture at the sides
+PUSHER_OFFSET = 0.055  # the closed fingers start this far behind the block's centre
 LIFT_HEIGHT = 0.05
 
 
@@ -42,7 +43,6 @@ class Facts:
     door: str
     light_on: bool
     blocks: dict[str, tuple[str, tuple[float, float] | None]]
-    region_y: float = 0.0  # centre of the variant's block region, for push room
 
     def where(self, color: str) -> str:
         return self.blocks[color][0]
@@ -77,14 +77,7 @@ def facts_from_world(ws: WorldState) -> Facts:
             blocks[color] = ("table", (float(b.pos[0]), float(b.pos[1])))
         else:
             blocks[color] = ("other", None)
-    (_, _), (y0, y1) = ws.layout.block_region
-    return Facts(
-        drawer=drawer_state(ws),
-        door=door_state(ws),
-        light_on=ws.light_on,
-        blocks=blocks,
-        region_y=(y0 + y1) / 2,
-    )
+    return Facts(drawer=drawer_state(ws), door=door_state(ws), light_on=ws.light_on, blocks=blocks)
 
 
 @dataclass(frozen=True)
@@ -170,7 +163,7 @@ def _push_room(f: Facts, color: str, sign: int) -> bool:
     if not _free_table_block(f, color):
         return False
     xy = f.blocks[color][1]
-    if xy is None or abs(xy[1] + sign * PUSH_DISTANCE - f.region_y) > PUSH_Y_LIMIT:
+    if xy is None or max(abs(xy[1] + sign * PUSH_DISTANCE), abs(xy[1] - sign * PUSHER_OFFSET)) > PUSH_Y_LIMIT:
         return False
     for other in f.table_blocks():
         oxy = f.blocks[other][1]
