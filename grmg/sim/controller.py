@@ -14,7 +14,6 @@ import mujoco
 import numpy as np
 
 from grmg.sim.arm import ARM_JOINTS, EE_SITE, HOME_Q, JOINT_VEL_LIMITS, ik_model_xml
-from grmg.sim.rotations import rotation_angle
 
 
 @dataclass(frozen=True)
@@ -67,15 +66,3 @@ class EEController:
             )
             self.configuration.integrate_inplace(velocity, dt)
         return self.configuration.q[: len(ARM_JOINTS)].copy()
-
-    def forward(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """EE position and rotation matrix of an arm configuration."""
-        q = np.zeros(self.model.nq)
-        q[: len(ARM_JOINTS)] = q_arm
-        self.configuration.update(q)
-        pose = self.configuration.get_transform_frame_to_world(EE_SITE, "site")
-        return pose.translation(), pose.rotation().as_matrix()
-
-    def pose_error(self, q_arm: np.ndarray, target_pos: np.ndarray, target_rot: np.ndarray) -> tuple[float, float]:
-        pos, rot = self.forward(q_arm)
-        return float(np.linalg.norm(pos - target_pos)), rotation_angle(rot.T @ target_rot)
