@@ -84,7 +84,7 @@ def scan(path: Path, tolerate_truncation: bool) -> RawEpisode:
                 elif isinstance(record, Footer):
                     complete = True
         except PARSE_ERRORS as e:
-            error = f"truncated or corrupt after {fh.tell()} bytes ({type(e).__name__}: {e})"
+            error = f"truncated or corrupt after byte {fh.tell()} ({type(e).__name__}{f': {e}' if str(e) else ''})"
             if not tolerate_truncation:
                 raise EpisodeError(path, error) from None
     finally:

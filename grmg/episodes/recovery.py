@@ -80,6 +80,8 @@ def recover_partial(path: str | Path, config: WriterConfig | None = None) -> Rec
         return give_up(e.reason)
     if raw.meta is None:
         return give_up(f"no episode metadata record ({raw.error or 'file ends before it'})")
+    if not any(raw.messages.values()):  # the first chunk also holds the channel records
+        return give_up(f"no complete frame ({raw.error or 'file has no messages'})")
     try:
         check_channels(path, raw)
     except EpisodeError as e:
@@ -112,7 +114,7 @@ def recover_partial(path: str | Path, config: WriterConfig | None = None) -> Rec
     publish(tmp, final)
     dropped = max((len(raw.messages[t]) for t in topics), default=0) - n
     tail = raw.error or "no footer"
-    reason = f"recovered {n} complete frames into {final.name}; dropped {dropped} incomplete frames; {tail}"
+    reason = f"recovered {n} complete frames into {final.name}; {dropped} partly read frames dropped; {tail}"
     return RecoveryResult(path, _quarantine(path, reason), final, n, reason)
 
 
