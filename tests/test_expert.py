@@ -41,7 +41,7 @@ def test_expert_only_acts_through_valid_actions(env_cache):
     assert result.success and len(actions) == result.steps
     a = np.array(actions)
     assert a.shape[1] == 7 and np.all(np.isfinite(a))
-    assert set(np.unique(a[:, 6])) <= {0.0, 1.0}
+    assert np.all((a[:, 6] >= 0) & (a[:, 6] <= 1))
 
 
 def test_demonstrations_vary_from_the_same_start(env_cache):

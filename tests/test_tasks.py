@@ -10,7 +10,7 @@ from conftest import world
 from grmg.sim.scene import DRAWER_FLOOR, DRAWER_TRAVEL
 from grmg.sim.tasks import TASKS, facts_from_world, feasible_tasks, get_task, plan_to, sample_chain
 from grmg.sim.variants import get_variant
-from grmg.sim.world import BlockState, drawer_place_point
+from grmg.sim.world import BlockState, drawer_slots
 
 
 def _moved(ws, color, pos, held=False):
@@ -68,9 +68,12 @@ def test_push_needs_displacement_in_the_right_direction_on_the_table():
 
 def test_place_in_drawer_follows_the_drawer():
     start = world(drawer=-DRAWER_TRAVEL)
-    inside = drawer_place_point(start)
-    assert inside[2] == pytest.approx(DRAWER_FLOOR + 0.02)
+    slots = drawer_slots(start)
+    assert all(p[2] == pytest.approx(DRAWER_FLOOR + 0.02) for p in slots)
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(slots) for b in slots[i + 1 :]) >= 0.05
     place = TASKS["place_blue_block_in_drawer"]
+    assert all(place.success(start, _moved(start, "blue", p)) for p in slots)
+    inside = slots[0]
     assert place.success(start, _moved(start, "blue", inside))
     assert not place.success(start, _moved(start, "blue", inside, held=True))  # still in the hand
     fx, fy = get_variant("A").drawer_xy

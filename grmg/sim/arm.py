@@ -109,8 +109,8 @@ def arm_actuators_xml() -> str:
             f'forcerange="-{limit} {limit}" inheritrange="1"/>'
         )
     servos.append(
-        f'<position name="act_gripper" tendon="gripper" kp="300" kv="10" ctrlrange="0 {FINGER_MAX}" '
-        'forcerange="-30 30"/>'
+        f'<position name="act_gripper" tendon="gripper" kp="600" kv="15" ctrlrange="0 {FINGER_MAX}" '
+        'forcerange="-40 40"/>'
     )
     return "<actuator>" + "".join(servos) + "</actuator>"
 

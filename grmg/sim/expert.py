@@ -26,7 +26,7 @@ from grmg.sim.scene import (
     KNOB_Z,
 )
 from grmg.sim.tasks import PUSH_DISTANCE, PUSHER_OFFSET, Task
-from grmg.sim.world import drawer_place_point, held_block, stacked_pairs
+from grmg.sim.world import drawer_slots, held_block, in_drawer, stacked_pairs
 
 OPEN, CLOSED = 1.0, 0.0
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper pointing down, fingers opening along world y
@@ -62,16 +62,18 @@ class _Motion:
         self.env, self.rng, self.style = env, rng, style
         self.gripper = OPEN if env.gripper_width() > 0.04 else CLOSED
 
-    def _action(self, target: np.ndarray, yaw: float, speed: float) -> np.ndarray:
+    def _action(self, target: np.ndarray, yaw: float, speed: float, turn: float = 0.3) -> np.ndarray:
         pos, rot = self.env.ee_pose()
         error = target - pos
         dist = np.linalg.norm(error)
         step = error if dist <= speed else error * (speed / dist)
         desired = rot_z(yaw) @ R_DOWN
-        drot = mat_to_euler(rot.T @ desired)
+        drot = np.clip(mat_to_euler(rot.T @ desired), -turn, turn)
         return np.concatenate([rot.T @ step, drot, [self.gripper]])
 
-    def goto(self, target, yaw: float, tol: float = 0.004, max_steps: int = 60, speed: float | None = None) -> Actions:
+    def goto(
+        self, target, yaw: float, tol: float = 0.004, max_steps: int = 60, speed: float | None = None, turn: float = 0.3
+    ) -> Actions:
         target = np.asarray(target, dtype=float)
         speed = speed or self.style.speed
         for _ in range(max_steps):
@@ -79,7 +81,7 @@ class _Motion:
             yaw_err = abs(wrap_angle(yaw_of(rot @ R_DOWN.T) - yaw))
             if np.linalg.norm(target - pos) < tol and yaw_err < 0.05:
                 return
-            yield self._action(target, yaw, speed)
+            yield self._action(target, yaw, speed, turn)
 
     def hold(self, steps: int, yaw: float) -> Actions:
         pos, _ = self.env.ee_pose()
@@ -110,6 +112,18 @@ def _grasp_yaw(quat: np.ndarray) -> float:
     return wrap_angle((yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
+SIDE_Y = 0.06  # beyond this |y| the hand's long side must point along x, away from the furniture
+
+
+def _clear_yaw(yaw: float, xy: np.ndarray) -> float:
+    """Of ``yaw`` and ``yaw + pi/2`` (same cube grasp), the one whose 18 cm hand stays clear of the
+    cabinet and button at the table's sides: fingers open along x near a side, along y elsewhere.
+    The opening axis of yaw t is (sin t, -cos t)."""
+    along_x = bool(abs(xy[1]) > SIDE_Y)
+    options = [wrap_angle(yaw), wrap_angle(yaw + np.pi / 2), wrap_angle(yaw - np.pi / 2)]
+    return min(options, key=lambda t: (abs(np.sin(t)) < 0.7 if along_x else abs(np.sin(t)) > 0.7, abs(t)))
+
+
 def _block(env: TabletopEnv, color: str):
     return env.world_state().blocks[color]
 
@@ -121,7 +135,7 @@ def _pick(m: _Motion, color: str) -> Actions:
         return
     yield from m.rise()
     b = _block(m.env, color)
-    yaw = _grasp_yaw(b.quat)
+    yaw = _clear_yaw(_grasp_yaw(b.quat), b.pos[:2])
     xy = b.pos[:2] + m.jitter() * 0.5
     m.gripper = OPEN
     yield from m.goto([*xy, m.style.approach_z], yaw, tol=0.008)
@@ -132,14 +146,20 @@ def _pick(m: _Motion, color: str) -> Actions:
     yield from m.goto([pos[0], pos[1], m.style.approach_z], yaw, tol=0.01)
 
 
-def _release_at(m: _Motion, color: str, target: np.ndarray) -> Actions:
-    """Carry the held block so that its centre ends at ``target``, let go, and rise."""
-    yaw = m.current_yaw()
+def _release_at(m: _Motion, color: str, target: np.ndarray, yaw: float | None = None, opening: float = OPEN) -> Actions:
+    """Carry the held block so that its centre ends at ``target``, let go, and rise. The hand first
+    turns to ``yaw`` in place (the block turns with it); default: clear of the furniture there."""
+    if yaw is None:  # keep the grasp unless the hand would hit the furniture at the target
+        current = m.current_yaw()
+        yaw = current if abs(target[1]) <= SIDE_Y or abs(np.sin(current)) > 0.7 else _clear_yaw(current, target[:2])
+    pos = m.env.ee_pose()[0]
+    # turn slowly in place: a fast twist can shake the block loose
+    yield from m.goto([pos[0], pos[1], m.style.approach_z], yaw, tol=0.01, turn=0.12)
     offset = m.env.ee_pose()[0] - _block(m.env, color).pos  # where in the fingers the block sits
     above = target + offset
     yield from m.goto([above[0], above[1], m.style.approach_z], yaw, tol=0.006)
     yield from m.goto(above + [0, 0, 0.004], yaw, tol=0.004, speed=min(m.style.speed, 0.03))
-    yield from m.set_gripper(OPEN, yaw, steps=3)
+    yield from m.set_gripper(opening, yaw, steps=3)
     yield from m.rise(yaw)
 
 
@@ -251,8 +271,13 @@ def _unstack(m: _Motion) -> Actions:
 
 def _place_in_drawer(m: _Motion, color: str) -> Actions:
     yield from _pick(m, color)
-    target = drawer_place_point(m.env.world_state())
-    yield from _release_at(m, color, target + [m.jitter()[0] * 0.5, m.jitter()[1], 0.006])
+    ws = m.env.world_state()
+    others = [b.pos for c, b in ws.blocks.items() if c != color and in_drawer(ws, c)]
+    slots = drawer_slots(ws)
+    slot = max(slots, key=lambda p: min((np.linalg.norm(p[:2] - o[:2]) for o in others), default=0.0))
+    # fingers open along y (the drawer's width) and only part way, to spare neighbouring blocks
+    target = slot + [m.jitter()[0] * 0.5, 0.0, 0.006]
+    yield from _release_at(m, color, target, yaw=_grasp_yaw(_block(m.env, color).quat), opening=0.7)
 
 
 def _lift(m: _Motion, color: str) -> Actions:

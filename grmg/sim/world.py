@@ -58,10 +58,15 @@ def drawer_interior(ws: WorldState) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-def drawer_place_point(ws: WorldState) -> np.ndarray:
-    """Where a block dropped into the open drawer lands: the middle of its exposed part."""
+def drawer_slots(ws: WorldState) -> list[np.ndarray]:
+    """Four resting places for blocks in the part of the open drawer outside the cabinet: two
+    across its width, two along its depth, far enough apart for a part-opened gripper."""
     fx, fy = ws.layout.drawer_xy
-    return np.array([fx + ws.drawer + (-ws.drawer) / 2 + 0.01, fy, DRAWER_FLOOR + BLOCK_HALF])
+    front = fx + ws.drawer
+    exposed = -ws.drawer  # how far the drawer sticks out of the cabinet
+    xs = (front + 0.04, front + max(0.04, min(0.09, exposed - 0.035)))
+    z = DRAWER_FLOOR + BLOCK_HALF
+    return [np.array([x, fy + dy, z]) for x in xs for dy in (-0.035, 0.035)]
 
 
 def in_drawer(ws: WorldState, color: str) -> bool:
