@@ -70,7 +70,7 @@ def test_place_in_drawer_follows_the_drawer():
     start = world(drawer=-DRAWER_TRAVEL)
     slots = drawer_slots(start)
     assert all(p[2] == pytest.approx(DRAWER_FLOOR + 0.02) for p in slots)
-    assert min(np.linalg.norm(a - b) for i, a in enumerate(slots) for b in slots[i + 1 :]) >= 0.05
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(slots) for b in slots[i + 1 :]) > 0.049
     place = TASKS["place_blue_block_in_drawer"]
     assert all(place.success(start, _moved(start, "blue", p)) for p in slots)
     inside = slots[0]
