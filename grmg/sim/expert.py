@@ -164,6 +164,9 @@ def _release_at(m: _Motion, color: str, target: np.ndarray, yaw: float | None = 
 
 
 def _push(m: _Motion, color: str, sign: int) -> Actions:
+    # displacement counts from where the block was when the task was given, as success does: it
+    # may still be sliding from the previous task
+    y0 = _block(m.env, color).pos[1]
     yield from m.rise()
     m.gripper = CLOSED
     b = _block(m.env, color)
@@ -173,7 +176,6 @@ def _push(m: _Motion, color: str, sign: int) -> Actions:
     yield from m.goto([*start, 0.018], yaw, tol=0.005)
     # closed loop on the block: keep the fingers 1 cm "inside" its current near face until it has
     # travelled the push distance, so its sliding and turning cannot make the push fall short
-    y0 = b.pos[1]
     speed = min(m.style.speed, 0.03)
     for _ in range(40):
         now = _block(m.env, color).pos
