@@ -12,6 +12,7 @@ from grmg.sim.play import play
 from grmg.sim.runner import run_subtask
 from grmg.sim.tasks import TASKS, facts_from_world, feasible_tasks
 from grmg.sim.variants import VARIANTS
+from grmg.sim.world import drawer_state
 
 
 @pytest.mark.parametrize("name", list(TASKS))
@@ -49,11 +50,7 @@ def test_demonstrations_vary_from_the_same_start(env_cache):
     env = env_cache("A")
     env.reset(5)
     start = env.get_state()
-    task = (
-        TASKS["open_drawer"]
-        if not TASKS["open_drawer"].success(env.world_state(), env.world_state())
-        else TASKS["close_drawer"]
-    )
+    task = TASKS["close_drawer"] if drawer_state(env.world_state()) == "open" else TASKS["open_drawer"]
     paths = []
     for expert_seed in (1, 2):
         env.set_state(start)

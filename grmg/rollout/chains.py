@@ -25,13 +25,8 @@ class ChainResult:
 
     @property
     def completed(self) -> int:
-        return sum(1 for _ in self._successes())
-
-    def _successes(self):
-        for r in self.subtasks:
-            if not r.success:
-                return
-            yield r
+        """Tasks done in a row before the first failure."""
+        return next((i for i, r in enumerate(self.subtasks) if not r.success), len(self.subtasks))
 
 
 @dataclass

@@ -187,9 +187,10 @@ def _push(m: _Motion, color: str, sign: int) -> Actions:
     yield from m.rise(yaw)
 
 
-def _hook_x(env: TabletopEnv) -> float:
-    """x of the slot between the handle bar and the drawer face, where the closed fingers go."""
-    return env.variant.drawer_xy[0] + env.world_state().drawer - HANDLE_OFFSET / 2 + 0.0035
+def _hook_x(front_x: float, drawer_q: float) -> float:
+    """x of the slot between the handle bar and the drawer face, where the closed fingers go, for
+    the drawer joint at ``drawer_q``."""
+    return front_x + drawer_q - HANDLE_OFFSET / 2 + 0.0035
 
 
 def _drawer(m: _Motion, opening: bool) -> Actions:
@@ -198,11 +199,11 @@ def _drawer(m: _Motion, opening: bool) -> Actions:
     fx, fy = m.env.variant.drawer_xy
     yaw = 0.0
     y = fy + m.jitter()[1] * 2
-    x = _hook_x(m.env)
+    x = _hook_x(fx, m.env.world_state().drawer)
     yield from m.goto([x, y, m.style.approach_z], yaw, tol=0.006)
     yield from m.goto([x, y, 0.045], yaw, tol=0.004)
     end_q = -DRAWER_TRAVEL + 0.005 if opening else 0.008
-    x_end = fx + end_q - HANDLE_OFFSET / 2 + 0.0035
+    x_end = _hook_x(fx, end_q)
     yield from m.goto([x_end, y, 0.045], yaw, tol=0.004, max_steps=40, speed=min(m.style.speed, 0.03))
     yield from m.rise(yaw)
 
