@@ -46,8 +46,8 @@ def _hand_xml(wrist_camera: bool) -> str:
     camera = '<camera name="wrist" pos="0.065 0 0.0" xyaxes="0 1 0 0.98 0 0.2" fovy="80"/>' if wrist_camera else ""
     finger = (
         '<joint name="{name}" type="slide" axis="0 1 0" range="0 {fmax}" damping="2" armature="0.01"/>'
-        '<geom name="{name}_pad" type="box" pos="0 0.008 0.027" size="0.01 0.008 0.027" '
-        'rgba="0.15 0.15 0.15 1" friction="1.5 0.02 0.002" condim="4" class="arm_col" mass="0.05"/>'
+        '<geom name="{name}_pad" type="box" pos="0 0.008 0.027" size="0.018 0.008 0.027" '
+        'rgba="0.15 0.15 0.15 1" friction="1.5 0.02 0.002" condim="6" class="arm_col" mass="0.05"/>'
     )
     return f"""
 <body name="hand" pos="0 0 0.107" quat="0.9238795 0 0 -0.3826834" gravcomp="1">

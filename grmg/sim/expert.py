@@ -31,6 +31,7 @@ from grmg.sim.world import drawer_slots, held_block, in_drawer, stacked_pairs
 OPEN, CLOSED = 1.0, 0.0
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper pointing down, fingers opening along world y
 SAFE_Z = 0.14  # travel height: clears the cabinet, the door and a carried block
+CARRY_SPEED = 0.025  # m per step with a block in the fingers: faster jerks slide it out of the grasp
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,7 @@ def _grasp_yaw(quat: np.ndarray) -> float:
     return wrap_angle((yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
-SIDE_Y = 0.06  # beyond this |y| the hand's long side must point along x, away from the furniture
+SIDE_Y = 0.10  # beyond this |y| the 18 cm hand (long side +-9 cm) would reach the cabinet at |y| ~ 0.2
 
 
 def _clear_yaw(yaw: float, xy: np.ndarray) -> float:
@@ -140,10 +141,10 @@ def _pick(m: _Motion, color: str) -> Actions:
     m.gripper = OPEN
     yield from m.goto([*xy, m.style.approach_z], yaw, tol=0.008)
     b = _block(m.env, color)
-    yield from m.goto([*b.pos[:2], b.pos[2] + 0.003], yaw, tol=0.004)
+    yield from m.goto([*b.pos[:2], b.pos[2] - 0.007], yaw, tol=0.004)
     yield from m.set_gripper(CLOSED, yaw)
     pos = m.env.ee_pose()[0]
-    yield from m.goto([pos[0], pos[1], m.style.approach_z], yaw, tol=0.01)
+    yield from m.goto([pos[0], pos[1], m.style.approach_z], yaw, tol=0.01, speed=min(m.style.speed, CARRY_SPEED))
 
 
 def _release_at(m: _Motion, color: str, target: np.ndarray, yaw: float | None = None, opening: float = OPEN) -> Actions:
@@ -157,8 +158,9 @@ def _release_at(m: _Motion, color: str, target: np.ndarray, yaw: float | None = 
     yield from m.goto([pos[0], pos[1], m.style.approach_z], yaw, tol=0.01, turn=0.12)
     offset = m.env.ee_pose()[0] - _block(m.env, color).pos  # where in the fingers the block sits
     above = target + offset
-    yield from m.goto([above[0], above[1], m.style.approach_z], yaw, tol=0.006)
-    yield from m.goto(above + [0, 0, 0.004], yaw, tol=0.004, speed=min(m.style.speed, 0.03))
+    carry = min(m.style.speed, CARRY_SPEED)
+    yield from m.goto([above[0], above[1], m.style.approach_z], yaw, tol=0.006, speed=carry)
+    yield from m.goto(above + [0, 0, 0.004], yaw, tol=0.004, speed=carry)
     yield from m.set_gripper(opening, yaw, steps=3)
     yield from m.rise(yaw)
 
