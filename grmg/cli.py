@@ -132,6 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_eval)
 
+    from grmg.commands import data
+
+    data.register(sub)
+
     p = sub.add_parser("render", help="render the static and wrist cameras of a scene variant to PNG")
     p.add_argument("--variant", default="all", help="A-D or all (default all)")
     p.add_argument("--seed", type=int, default=0, help="reset seed")

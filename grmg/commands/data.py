@@ -1,0 +1,16 @@
+"""`grmg data ...`: the recordings-folder commands. Each action lives in its own module and adds its
+subparser here with one line, so the group's `--help` lists them all."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """Add the `data` group to the top-level parser and return its sub-parsers for the actions."""
+    p = sub.add_parser(
+        "data",
+        help="list, verify, label, generate and import episodes in a recordings folder",
+        description="Work with a folder of MCAP episodes (see recordings/README.md for the format).",
+    )
+    return p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
