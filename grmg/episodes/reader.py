@@ -9,11 +9,12 @@ version, every required channel with the expected schema, and the same steps on 
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import zstandard
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Footer, Message, Metadata, Schema
@@ -21,7 +22,7 @@ from mcap.stream_reader import StreamReader
 
 from grmg.episodes.channels import CAMERAS, CHANNELS, TOPIC_ACTION, TOPIC_CAMERA, TOPIC_EE_POSE, TOPIC_STATE
 from grmg.episodes.channels import required_topics as _required
-from grmg.episodes.codec import decode_action, decode_image, decode_pose, decode_state
+from grmg.episodes.codec import decode_action, decode_jpeg, decode_pose, decode_state
 from grmg.episodes.errors import EpisodeError
 from grmg.episodes.schema import METADATA_NAME, EpisodeMeta
 
@@ -39,6 +40,7 @@ class Episode:
     ee_poses: np.ndarray | None  # (N, 7) x, y, z, qw, qx, qy, qz from /ee_pose; None for 'video'
     actions: np.ndarray | None  # (N, 7); None for 'no_action'
     timestamps_ns: np.ndarray  # (N,) int64 log time of each step
+    jpegs: dict[str, list[bytes]] = field(default_factory=dict)  # camera -> JPEG payloads (decode_images=False)
 
     def __len__(self) -> int:
         return len(self.timestamps_ns)
@@ -117,8 +119,11 @@ def check_channels(path: Path, raw: RawEpisode) -> None:
             )
 
 
-def read_episode(path: str | Path) -> Episode:
-    """Read and validate a finished ``<id>.mcap`` episode."""
+def read_episode(path: str | Path, decode_images: bool = True) -> Episode:
+    """Read and validate a finished ``<id>.mcap`` episode.
+
+    ``decode_images=False`` leaves ``images`` empty and returns the JPEG payloads in ``jpegs``
+    instead: data loaders that decode on demand (and resize) should not pay for decoding twice."""
     path = Path(path)
     raw = scan(path, tolerate_truncation=False)
     if not raw.complete:
@@ -143,12 +148,17 @@ def read_episode(path: str | Path) -> Episode:
             raise EpisodeError(path, f"channel {topic} timestamps differ from {topics[0]}")
         times = t
     try:
-        images = {}
+        images, jpegs = {}, {}
         for cam in CAMERAS:
-            decoded = [decode_image(m.data) for m in raw.messages[TOPIC_CAMERA[cam]]]
-            if any(frame_id != cam for frame_id, _ in decoded):
+            msgs = [CompressedImage.FromString(m.data) for m in raw.messages[TOPIC_CAMERA[cam]]]
+            if any(msg.frame_id != cam for msg in msgs):
                 raise ValueError(f"{TOPIC_CAMERA[cam]} has a frame_id other than {cam!r}")
-            images[cam] = np.stack([img for _, img in decoded])
+            if any(msg.format.lower() not in ("jpeg", "jpg") for msg in msgs):
+                raise ValueError(f"{TOPIC_CAMERA[cam]} holds a format other than jpeg")
+            if decode_images:
+                images[cam] = np.stack([decode_jpeg(msg.data) for msg in msgs])
+            else:
+                jpegs[cam] = [msg.data for msg in msgs]
         has_state = TOPIC_STATE in topics
         states = np.stack([decode_state(m.data) for m in raw.messages[TOPIC_STATE]]) if has_state else None
         poses = np.stack([decode_pose(m.data) for m in raw.messages[TOPIC_EE_POSE]]) if has_state else None
@@ -157,7 +167,7 @@ def read_episode(path: str | Path) -> Episode:
     except (ValueError, KeyError, TypeError) as e:
         raise EpisodeError(path, f"cannot decode messages: {e}") from None
     assert times is not None
-    return Episode(raw.meta, images, states, poses, actions, times)
+    return Episode(raw.meta, images, states, poses, actions, times, jpegs)
 
 
 def read_meta(path: str | Path) -> EpisodeMeta:
