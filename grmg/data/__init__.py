@@ -1,0 +1,25 @@
+"""Torch datasets over a recordings folder, and the decoded-frame cache that feeds them.
+
+``GoalGenDataset`` serves the goal generator (every episode with text), ``PolicyDataset`` the policy
+(every episode with actions). Both take a ``Selection`` (annotation, variant, task, fraction).
+"""
+
+from grmg.data.frames import EpisodeData, FrameCache, load_episodes
+from grmg.data.goalgen_dataset import GoalGenDataConfig, GoalGenDataset
+from grmg.data.policy_dataset import PolicyDataConfig, PolicyDataset
+from grmg.data.selection import WITH_ACTIONS, WITH_TEXT, Selection, is_held_out, select_episodes
+
+__all__ = [
+    "WITH_ACTIONS",
+    "WITH_TEXT",
+    "EpisodeData",
+    "FrameCache",
+    "GoalGenDataConfig",
+    "GoalGenDataset",
+    "PolicyDataConfig",
+    "PolicyDataset",
+    "Selection",
+    "is_held_out",
+    "load_episodes",
+    "select_episodes",
+]

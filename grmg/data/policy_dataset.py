@@ -1,0 +1,121 @@
+"""Policy samples (DESIGN.md, "Policy"): windows of ``h`` steps from every episode with actions.
+
+Per window step ``t`` (episode frame ``s + t``) a sample holds both cameras, the raw state, the
+action chunk ``a[s+t : s+t+k]``, the frames ``s+t+3`` that the future-image head predicts, and the
+progress ``(s+t+1)/N``. The goal image is a real static frame ``u`` steps after the window's last
+frame, ``u`` drawn uniformly from 1-25 (clamped to the episode end), as in GR-MG's training.
+
+Windows start at ``0 .. N-h`` (one window when the episode is shorter than ``h``), so every step is
+seen at every history length up to ``h``; the causal model needs no windows that begin before the
+episode. Anything that would lie past the end (steps of a short episode, chunk entries, future
+frames) is filled by repeating the last frame/zeros and switched off by its mask, so a loss never
+learns from padding. Progress is masked on ``play`` episodes: they chain several tasks, so the
+fraction of the episode elapsed is not the progress of any one of them.
+
+States are returned raw (world frame); expressing them relative to the window's first step is the
+policy's input transform (``grmg.policy``), kept there so training and inference share one code path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from torch.utils.data import Dataset
+
+from grmg.data.frames import EpisodeData, load_folder
+from grmg.data.goalgen_dataset import chw
+from grmg.data.selection import WITH_ACTIONS, Selection
+from grmg.episodes.channels import CAMERAS
+
+
+@dataclass(frozen=True)
+class PolicyDataConfig:
+    image_size: int = 64
+    history: int = 10  # h
+    chunk: int = 5  # k
+    future_offset: int = 3  # the future-image head predicts frame t+3
+    goal_range: tuple[int, int] = (1, 25)  # goal frame this many steps after the window, inclusive
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.history < 1 or self.chunk < 1 or self.future_offset < 0:
+            raise ValueError(f"history and chunk must be >= 1 and future_offset >= 0; got {self}")
+        lo, hi = self.goal_range
+        if not 1 <= lo <= hi:
+            raise ValueError(f"goal_range must satisfy 1 <= lo <= hi; got {self.goal_range}")
+
+
+class PolicyDataset(Dataset):
+    def __init__(
+        self,
+        episodes: list[EpisodeData],
+        config: PolicyDataConfig = PolicyDataConfig(),
+        skipped: list[tuple[Path, str]] | None = None,
+    ) -> None:
+        no_actions = [e.meta.id for e in episodes if e.actions is None or e.states is None]
+        if no_actions:
+            raise ValueError(f"policy training needs actions and states; episodes without: {no_actions[:5]}")
+        self.episodes = episodes
+        self.config = config
+        self.skipped = skipped or []  # unreadable files of the folder, for the caller to report
+        h = config.history
+        self.index = np.array(
+            [(e, s) for e, ep in enumerate(episodes) for s in range(max(1, ep.length - h + 1))], dtype=np.int64
+        )
+
+    @classmethod
+    def from_folder(
+        cls,
+        folder: str | Path,
+        selection: Selection | None = None,
+        config: PolicyDataConfig = PolicyDataConfig(),
+        cache_dir: str | Path | None = None,
+        progress: bool = False,
+    ) -> PolicyDataset:
+        """Every selected episode with actions; ``cache_dir`` None decodes JPEGs on every access."""
+        selection = selection or Selection()
+        size = config.image_size
+        episodes, skipped = load_folder(folder, selection, WITH_ACTIONS, size, CAMERAS, cache_dir, progress)
+        return cls(episodes, config, skipped)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        cfg = self.config
+        e, s = (int(x) for x in self.index[i])
+        ep = self.episodes[e]
+        n, h, k, f = ep.length, cfg.history, cfg.chunk, cfg.future_offset
+        assert ep.actions is not None and ep.states is not None
+        steps = s + np.arange(h)
+        step_mask = steps < n
+        last = min(s + h - 1, n - 1)
+        # One fetch per camera covers the window and its future frames (they overlap).
+        span = np.minimum(np.arange(s, s + h + f), n - 1)
+        sample: dict = {}
+        for cam in CAMERAS:
+            frames = chw(ep.frames.get(cam, span))
+            sample[cam] = frames[:h]
+            sample[f"future_{cam}"] = frames[f : f + h]
+        chunk_steps = steps[:, None] + np.arange(k)[None, :]
+        action_mask = chunk_steps < n
+        actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
+        lo, hi = cfg.goal_range
+        goal_at = min(last + int(np.random.default_rng([cfg.seed, i]).integers(lo, hi + 1)), n - 1)
+        sample.update(
+            states=ep.states[np.minimum(steps, n - 1)],
+            actions=actions.astype(np.float32),
+            action_mask=action_mask,
+            step_mask=step_mask,
+            progress=((np.minimum(steps, n - 1) + 1) / n).astype(np.float32),
+            progress_mask=step_mask & (ep.meta.source != "play"),
+            future_mask=step_mask & (steps + f < n),
+            goal=chw(ep.frames.get("static", np.array([goal_at]))[0]),
+            instruction=ep.meta.instruction,
+            episode=ep.meta.id,
+            start=s,
+            goal_frame=goal_at,
+        )
+        return sample
