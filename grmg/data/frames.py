@@ -23,27 +23,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
 from grmg.data.selection import Selection, restrict, select_episodes
 from grmg.episodes import EpisodeMeta, read_episode
 from grmg.episodes.codec import decode_jpeg
+from grmg.images import resize_square
 
 
 class FrameStore(Protocol):
     def get(self, camera: str, indices: np.ndarray) -> np.ndarray:
         """(len(indices), S, S, 3) uint8 frames of ``camera``."""
         ...
-
-
-def resize_square(image: np.ndarray, size: int) -> np.ndarray:
-    """Episodes are square (the simulator's cameras and the video importer's crop); resize only."""
-    if image.shape[0] == size and image.shape[1] == size:
-        return image
-    interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
-    return cv2.resize(image, (size, size), interpolation=interp)
 
 
 @dataclass

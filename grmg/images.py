@@ -1,0 +1,15 @@
+"""Image helpers shared by the data loaders and the models' inference calls (no torch here)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def resize_square(image: np.ndarray, size: int) -> np.ndarray:
+    """Resize a square RGB image (episodes are square: the simulator's cameras and the video
+    importer's crop). Area averaging when shrinking, so small training images are not aliased."""
+    if image.shape[0] == size and image.shape[1] == size:
+        return image
+    interp = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
+    return cv2.resize(image, (size, size), interpolation=interp)
