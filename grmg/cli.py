@@ -12,6 +12,8 @@ import os
 import sys
 from pathlib import Path
 
+from grmg.commands import data, train
+
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
 
 
@@ -132,9 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_eval)
 
-    from grmg.commands import data
-
     data.register(sub)
+    train.register(sub)
 
     p = sub.add_parser("render", help="render the static and wrist cameras of a scene variant to PNG")
     p.add_argument("--variant", default="all", help="A-D or all (default all)")
