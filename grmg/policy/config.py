@@ -1,0 +1,169 @@
+"""The policy's architecture and loss settings, and the three named sizes.
+
+One frozen dataclass rebuilds the model: it is what a checkpoint's ``config.json`` stores under
+"model", so ``from_json`` refuses unknown fields (a typo must not silently become a default).
+``tiny`` exists for tests (a forward in milliseconds), ``cpu`` is sized to train on two CPU cores in
+about an hour (64 px), ``gpu`` is the same code wider and deeper at 128 px.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+_POSITIVE = (
+    "image_size",
+    "history",
+    "chunk",
+    "d_model",
+    "layers",
+    "heads",
+    "patch",
+    "enc_dim",
+    "enc_layers",
+    "enc_heads",
+    "resampler_tokens",
+    "resampler_layers",
+    "obs_tokens",
+    "latent",
+    "cvae_dim",
+    "cvae_layers",
+    "aux_heads",
+    "dec_patch",
+    "dec_dim",
+    "dec_layers",
+)
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    # Data shape (must match the dataset's PolicyDataConfig).
+    image_size: int = 64
+    history: int = 10  # h: steps of observation history
+    chunk: int = 5  # k: actions predicted per step
+    # GPT trunk.
+    d_model: int = 128
+    layers: int = 4
+    heads: int = 4
+    mlp_ratio: float = 4.0
+    dropout: float = 0.0
+    # Image encoder (a ViT shared by both cameras and the goal) and its perceiver resampler.
+    patch: int = 8
+    enc_dim: int = 64
+    enc_layers: int = 2
+    enc_heads: int = 4
+    resampler_tokens: int = 4  # tokens per image after resampling
+    resampler_layers: int = 1
+    shift_augment: int = 4  # training-time random shift of the input images, in pixels (0: off)
+    # Query tokens per step.
+    obs_tokens: int = 2  # [OBS] tokens feeding the future-image decoder
+    # cVAE action head.
+    latent: int = 32
+    cvae_dim: int = 64
+    cvae_layers: int = 1
+    aux_heads: int = 4  # attention heads of the small cVAE and future-decoder transformers
+    # Future-image decoder (predicts frame t + future_offset of both cameras from the [OBS] tokens).
+    future_offset: int = 3
+    dec_patch: int = 16
+    dec_dim: int = 64
+    dec_layers: int = 1
+    # Ablations (DESIGN.md "GR-MG facts"): w/o text = goal image only; w/o image = text only (GR-1-like).
+    use_text: bool = True
+    use_goal_image: bool = True
+    # Input/target scales, so the network sees values of order one (see grmg/policy/state.py).
+    state_pos_scale: float = 0.1  # m: EE displacement within the window
+    gripper_scale: float = 0.08  # m: the fully open width
+    action_pos_scale: float = 0.05  # m per step: the expert moves at most 4.5 cm per step
+    action_rot_scale: float = 0.3  # rad per step: the expert turns at most 0.3 rad per step
+    # Loss weights (DESIGN.md).
+    w_arm: float = 1.0
+    w_gripper: float = 0.01
+    w_kl: float = 1.0
+    w_future_static: float = 0.1
+    w_future_wrist: float = 0.1
+    w_progress: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in _POSITIVE:
+            if getattr(self, name) < 1:
+                raise ValueError(f"PolicyConfig.{name} must be at least 1, got {getattr(self, name)}")
+        for size, what in ((self.patch, "patch"), (self.dec_patch, "dec_patch")):
+            if self.image_size % size:
+                raise ValueError(f"PolicyConfig.{what}={size} must divide image_size={self.image_size}")
+        widths = (
+            (self.d_model, self.heads, "d_model"),
+            (self.enc_dim, self.enc_heads, "enc_dim"),
+            (self.cvae_dim, self.aux_heads, "cvae_dim"),
+            (self.dec_dim, self.aux_heads, "dec_dim"),
+        )
+        for dim, heads, what in widths:
+            if dim % heads:
+                raise ValueError(f"PolicyConfig.{what}={dim} must be divisible by its head count {heads}")
+        if self.shift_augment < 0 or self.future_offset < 0:
+            raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], source: str = "policy config") -> PolicyConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown PolicyConfig field(s) {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+    def with_(self, **changes: Any) -> PolicyConfig:
+        return dataclasses.replace(self, **changes)
+
+
+CONFIGS: dict[str, PolicyConfig] = {
+    "tiny": PolicyConfig(
+        image_size=16,
+        history=3,
+        chunk=2,
+        d_model=32,
+        layers=2,
+        heads=2,
+        patch=8,
+        enc_dim=16,
+        enc_layers=1,
+        enc_heads=2,
+        resampler_tokens=2,
+        obs_tokens=1,
+        latent=8,
+        cvae_dim=16,
+        aux_heads=2,
+        dec_patch=8,
+        dec_dim=16,
+        shift_augment=0,
+    ),
+    "cpu": PolicyConfig(),
+    "gpu": PolicyConfig(
+        image_size=128,
+        d_model=384,
+        layers=12,
+        heads=6,
+        dropout=0.1,
+        patch=16,
+        enc_dim=192,
+        enc_layers=6,
+        enc_heads=6,
+        resampler_tokens=9,
+        resampler_layers=2,
+        shift_augment=8,
+        obs_tokens=4,
+        cvae_dim=128,
+        cvae_layers=2,
+        dec_patch=16,
+        dec_dim=128,
+        dec_layers=2,
+    ),
+}
+
+
+def get_config(name: str) -> PolicyConfig:
+    if name not in CONFIGS:
+        raise ValueError(f"unknown policy config {name!r}; choose one of {sorted(CONFIGS)}")
+    return CONFIGS[name]

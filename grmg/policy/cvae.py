@@ -1,0 +1,80 @@
+"""The action-chunk head: a conditional VAE in the style of ACT (Zhao et al. 2023).
+
+Demonstrations are multi-modal (the expert's speeds, pauses and approach heights vary), and a plain
+regression averages the modes. In training an encoder reads the true chunk together with the
+step's [ACT] feature and proposes a posterior ``N(mu, sigma^2)`` over a latent z; the decoder maps
+(feature, z) to the chunk, and a KL term pulls the posterior towards N(0, I). At inference there is
+no chunk to encode and z = 0, the prior's mean, which gives one deterministic chunk.
+
+Both sides are small transformers over a handful of tokens:
+encoder ``[CLS, feature, a_1..a_k]`` (padded chunk entries masked out) -> CLS -> (mu, logvar);
+decoder ``[z, feature, q_1..q_k]`` -> the k query outputs -> arm (6) and gripper logit (1).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from grmg.policy.config import PolicyConfig
+from grmg.policy.layers import Stack
+
+ACTION_IN = 7  # scaled arm 6 + gripper as +-1
+
+
+def kl_to_standard_normal(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
+    """KL(N(mu, exp(logvar)) || N(0, I)) summed over the last dimension."""
+    return 0.5 * (mu.square() + logvar.exp() - 1.0 - logvar).sum(-1)
+
+
+def _tokens(*parts: torch.Tensor) -> torch.Tensor:
+    return torch.cat([p if p.dim() == 3 else p[:, None] for p in parts], 1)
+
+
+class ActionCVAE(nn.Module):
+    def __init__(self, config: PolicyConfig) -> None:
+        super().__init__()
+        d, k = config.cvae_dim, config.chunk
+        self.latent = config.latent
+        self.feature = nn.Linear(config.d_model, d)
+        self.action_in = nn.Linear(ACTION_IN, d)
+        self.cls = nn.Parameter(torch.randn(1, 1, d) * 0.02)
+        self.enc_pos = nn.Parameter(torch.randn(1, k + 2, d) * 0.02)
+        self.encoder = Stack(config.cvae_layers, d, config.aux_heads, config.mlp_ratio, config.dropout)
+        self.stats = nn.Linear(d, 2 * config.latent)
+        self.z_in = nn.Linear(config.latent, d)
+        self.queries = nn.Parameter(torch.randn(1, k, d) * 0.02)
+        self.dec_pos = nn.Parameter(torch.randn(1, k + 2, d) * 0.02)
+        self.decoder = Stack(config.cvae_layers, d, config.aux_heads, config.mlp_ratio, config.dropout)
+        self.arm = nn.Linear(d, 6)
+        self.gripper = nn.Linear(d, 1)
+
+    def encode(self, feature: torch.Tensor, chunk: torch.Tensor, valid: torch.Tensor):
+        """feature (N, d_model), chunk (N, k, 7) scaled targets, valid (N, k) -> mu, logvar (N, latent)."""
+        n = feature.shape[0]
+        x = _tokens(self.cls.expand(n, -1, -1), self.feature(feature), self.action_in(chunk)) + self.enc_pos
+        keys = torch.cat([torch.ones(n, 2, dtype=torch.bool, device=valid.device), valid], 1)
+        h = self.encoder(x, keys[:, None, None, :])
+        mu, logvar = self.stats(h[:, 0]).chunk(2, -1)
+        return mu, logvar
+
+    def decode(self, feature: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """feature (N, d_model), z (N, latent) -> arm (N, k, 6) scaled, gripper logits (N, k)."""
+        n = feature.shape[0]
+        x = _tokens(self.z_in(z), self.feature(feature), self.queries.expand(n, -1, -1)) + self.dec_pos
+        h = self.decoder(x)[:, 2:]
+        return self.arm(h), self.gripper(h).squeeze(-1)
+
+    def forward(self, feature: torch.Tensor, chunk: torch.Tensor | None = None, valid: torch.Tensor | None = None):
+        """In training (a true chunk given): z drawn from the posterior by reparameterisation. Otherwise
+        z = 0, the inference path, even when a chunk is given: then the posterior statistics are still
+        returned, so a validation loss measures the actions inference would take plus the KL."""
+        mu = logvar = None
+        if chunk is not None:
+            assert valid is not None
+            mu, logvar = self.encode(feature, chunk, valid)
+        if self.training and mu is not None and logvar is not None:
+            z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
+        else:
+            z = feature.new_zeros(feature.shape[0], self.latent)
+        return (*self.decode(feature, z), mu, logvar)

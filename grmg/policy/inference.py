@@ -1,0 +1,113 @@
+"""The public call: ``Policy.act(history, instruction, goal) -> (action chunk, progress)``.
+
+A closed-loop agent keeps the observations since its subtask started (at most h of them: the
+history grows from 1 to h, then slides) and calls ``act`` every control step; it executes only the
+chunk's first action and re-plans (DESIGN.md). ``act`` runs the very forward pass training runs,
+with T <= h steps: the causal mask makes the step-T outputs of a T-step forward identical to those
+of a longer window's step T, so a short history at a subtask's start is not an out-of-distribution
+input but exactly a prefix the model was trained on.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file
+
+from grmg.images import resize_square
+from grmg.policy.config import PolicyConfig
+from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
+from grmg.policy.model import PolicyModel
+from grmg.policy.state import RAW_STATE_DIM, to_env_actions
+
+TASK_NAME = "policy"  # the checkpoint's "task" field
+
+
+def _frames(name: str, frames: np.ndarray, size: int, single: bool = False) -> torch.Tensor:
+    """(T, H, W, 3) (or (H, W, 3) when ``single``) uint8 -> (1, T, 3, S, S) (or (1, 3, S, S)) tensor."""
+    frames = np.asarray(frames)
+    want = 3 if single else 4
+    if frames.ndim != want or frames.shape[-1] != 3 or frames.dtype != np.uint8 or frames.shape[-3] != frames.shape[-2]:
+        shape = "(H, W, 3)" if single else "(T, H, W, 3)"
+        raise ValueError(f"{name} must be square uint8 RGB of shape {shape}, got {frames.dtype} {frames.shape}")
+    stack = frames[None] if single else frames
+    resized = np.stack([resize_square(f, size) for f in stack])
+    out = torch.from_numpy(np.ascontiguousarray(resized.transpose(0, 3, 1, 2)))
+    return out if single else out[None]
+
+
+class Policy:
+    def __init__(self, model: PolicyModel, text_encoder: SentenceEncoder | None = None, device: str = "cpu"):
+        self.model = model.to(device).eval()
+        self.config: PolicyConfig = model.config
+        self.device = torch.device(device)
+        self._encoder = text_encoder
+        self._text: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    @classmethod
+    def load(cls, folder: str | Path, device: str = "cpu", text_encoder: SentenceEncoder | None = None) -> Policy:
+        """A checkpoint folder (config.json + model.safetensors, as the trainer writes them)."""
+        folder = Path(folder)
+        path = folder / "config.json"
+        try:
+            saved = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ValueError(f"{path}: not a readable checkpoint config ({e})") from e
+        if saved.get("task") != TASK_NAME or not isinstance(saved.get("model"), dict):
+            raise ValueError(f"{path}: not a policy checkpoint (task {saved.get('task')!r}, expected {TASK_NAME!r})")
+        model = PolicyModel(PolicyConfig.from_json(saved["model"], source=str(path)))
+        weights = folder / "model.safetensors"
+        if not weights.is_file():
+            raise FileNotFoundError(f"{weights}: checkpoint weights missing")
+        model.load_state_dict(load_file(str(weights)))
+        return cls(model, text_encoder, device)
+
+    def _text_input(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:
+        if instruction not in self._text:
+            if instruction.strip() and self._encoder is None:
+                self._encoder = default_encoder()
+            pooled, has = embed_instructions([instruction], self._encoder)  # type: ignore[arg-type]
+            self._text[instruction] = (pooled.to(self.device), has.to(self.device))
+        return self._text[instruction]
+
+    @torch.no_grad()
+    def act(
+        self,
+        static_hist: np.ndarray,
+        wrist_hist: np.ndarray,
+        states_hist: np.ndarray,
+        instruction: str,
+        goal: np.ndarray,
+    ) -> tuple[np.ndarray, float]:
+        """static_hist, wrist_hist (T, H, W, 3) uint8 oldest first, states_hist (T, 15) raw states,
+        goal (H, W, 3) uint8, 1 <= T <= h. Returns the chunk (k, 7) for the latest step (env actions,
+        gripper 1 = open / 0 = closed) and the predicted progress of the latest step."""
+        cfg = self.config
+        states = np.asarray(states_hist, dtype=np.float32)
+        t = len(states)
+        if states.ndim != 2 or states.shape[1] != RAW_STATE_DIM or not 1 <= t <= cfg.history:
+            raise ValueError(
+                f"states_hist must be (T, {RAW_STATE_DIM}) with 1 <= T <= {cfg.history}, got shape {states.shape}"
+            )
+        if not np.isfinite(states).all():
+            raise ValueError("states_hist contains NaN or infinite values")
+        static = _frames("static_hist", static_hist, cfg.image_size)
+        wrist = _frames("wrist_hist", wrist_hist, cfg.image_size)
+        if static.shape[1] != t or wrist.shape[1] != t:
+            lengths = f"static_hist {static.shape[1]}, wrist_hist {wrist.shape[1]}, states_hist {t}"
+            raise ValueError(f"the histories must have one length; got {lengths}")
+        text, has_text = self._text_input(instruction)
+        dev = self.device
+        out = self.model(
+            static.to(dev),
+            wrist.to(dev),
+            torch.from_numpy(states)[None].to(dev),
+            _frames("goal", goal, cfg.image_size, single=True).to(dev),
+            text,
+            has_text,
+        )
+        chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)
+        return chunk.cpu().numpy(), float(out.progress[0, -1])

@@ -1,0 +1,161 @@
+"""The policy network's behaviour: causal prefix, cVAE z = 0 path, null text, ablation switches, loss
+masking. Every "unchanged" below is checked against a control in which the same perturbation does
+change the output, so none of them could pass by the model ignoring everything."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from grmg.policy.config import get_config
+from grmg.policy.losses import policy_loss
+from grmg.policy.model import PolicyModel, PolicyOutput
+
+TINY = get_config("tiny")
+
+
+def make_batch(cfg=TINY, b: int = 3, seed: int = 0) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    h, k, s = cfg.history, cfg.chunk, cfg.image_size
+    img = lambda *shape: torch.randint(0, 256, shape, generator=g, dtype=torch.uint8)  # noqa: E731
+    states = torch.randn(b, h, 15, generator=g) * 0.1
+    states[..., 3] += 1.0  # near-identity quaternions
+    actions = torch.randn(b, h, k, 7, generator=g) * 0.02
+    actions[..., 6] = (torch.rand(b, h, k, generator=g) > 0.5).float()
+    return {
+        "static": img(b, h, 3, s, s),
+        "wrist": img(b, h, 3, s, s),
+        "future_static": img(b, h, 3, s, s),
+        "future_wrist": img(b, h, 3, s, s),
+        "goal": img(b, 3, s, s),
+        "states": states,
+        "actions": actions,
+        "action_mask": torch.ones(b, h, k, dtype=torch.bool),
+        "step_mask": torch.ones(b, h, dtype=torch.bool),
+        "future_mask": torch.ones(b, h, dtype=torch.bool),
+        "progress": torch.rand(b, h, generator=g),
+        "progress_mask": torch.ones(b, h, dtype=torch.bool),
+        "text": torch.randn(b, 384, generator=g),
+        "has_text": torch.ones(b, dtype=torch.bool),
+    }
+
+
+def run(model: PolicyModel, batch: dict, steps: int | None = None, train_inputs: bool = False) -> PolicyOutput:
+    t = steps or batch["static"].shape[1]
+    kw = {"actions": batch["actions"][:, :t], "action_mask": batch["action_mask"][:, :t]} if train_inputs else {}
+    return model(
+        batch["static"][:, :t],
+        batch["wrist"][:, :t],
+        batch["states"][:, :t],
+        batch["goal"],
+        batch["text"],
+        batch["has_text"],
+        decode_future=train_inputs,
+        **kw,
+    )
+
+
+def outputs(out: PolicyOutput) -> torch.Tensor:
+    return torch.cat([out.arm.flatten(1), out.gripper_logit.flatten(1), out.progress.flatten(1)], 1)
+
+
+@pytest.fixture
+def model() -> PolicyModel:
+    torch.manual_seed(0)
+    return PolicyModel(TINY).eval()
+
+
+def test_shorter_history_is_the_prefix_of_a_full_forward(model: PolicyModel) -> None:
+    batch = make_batch()
+    full = run(model, batch)
+    for t in range(1, TINY.history):
+        short = run(model, batch, steps=t)
+        assert torch.allclose(short.arm, full.arm[:, :t], atol=1e-5)
+        assert torch.allclose(short.progress, full.progress[:, :t], atol=1e-6)
+    # ... and a later step really does depend on the earlier ones (control).
+    changed = dict(batch, static=batch["static"].clone())
+    changed["static"][:, 0] = 255 - changed["static"][:, 0]
+    assert not torch.allclose(run(model, changed).arm[:, -1], full.arm[:, -1], atol=1e-5)
+    with pytest.raises(ValueError, match="longer than the model's h"):
+        run(model, make_batch(TINY.with_(history=TINY.history + 1)))
+
+
+def test_z_is_zero_at_inference_and_sampled_in_training(model: PolicyModel) -> None:
+    batch = make_batch()
+    plain = run(model, batch)
+    assert plain.mu is None and plain.future is None
+    with_chunks = run(model, batch, train_inputs=True)  # eval mode: posterior computed, z still 0
+    assert torch.equal(with_chunks.arm, plain.arm) and with_chunks.mu is not None
+    feats = {}  # the [ACT] features the head received, to rebuild its z = 0 decode by hand
+    hook = model.action_head.register_forward_pre_hook(lambda m, args: feats.update(act=args[0]))
+    run(model, batch)
+    hook.remove()
+    arm, grip = model.action_head.decode(feats["act"], torch.zeros(feats["act"].shape[0], TINY.latent))
+    assert torch.equal(arm.unflatten(0, plain.arm.shape[:2]), plain.arm)
+    model.train()
+    torch.manual_seed(1)
+    sampled = run(model, batch, train_inputs=True)
+    assert not torch.allclose(sampled.arm, plain.arm, atol=1e-4)  # z drawn from the posterior
+    assert sampled.mu.shape == (3, TINY.history, TINY.latent)
+
+
+def test_null_text_rows_ignore_the_embedding(model: PolicyModel) -> None:
+    batch = make_batch()
+    batch["has_text"] = torch.tensor([True, False, True])
+    other = dict(batch, text=torch.randn(3, 384))
+    a, b = outputs(run(model, batch)), outputs(run(model, other))
+    assert torch.equal(a[1], b[1])  # the no-text row uses the null token whatever embedding is passed
+    assert not torch.allclose(a[0], b[0]) and not torch.allclose(a[2], b[2])  # text rows do read it
+    all_null = dict(batch, has_text=torch.zeros(3, dtype=torch.bool))
+    assert not torch.allclose(outputs(run(model, all_null))[0], a[0])  # null differs from the text
+
+
+@pytest.mark.parametrize(
+    ("switch", "key"),
+    [("use_text", "text"), ("use_goal_image", "goal")],
+)
+def test_ablation_switches_remove_their_input(switch: str, key: str) -> None:
+    batch = make_batch()
+    other = dict(batch)
+    if key == "text":
+        other["text"], other["has_text"] = torch.randn(3, 384), torch.tensor([True, False, True])
+    else:
+        other["goal"] = torch.randint(0, 256, batch["goal"].shape, dtype=torch.uint8)
+    torch.manual_seed(0)
+    full = PolicyModel(TINY).eval()
+    assert not torch.allclose(outputs(run(full, batch)), outputs(run(full, other)))  # control
+    torch.manual_seed(0)
+    ablated = PolicyModel(TINY.with_(**{switch: False})).eval()
+    assert torch.equal(outputs(run(ablated, batch)), outputs(run(ablated, other)))
+    if key == "goal":
+        assert ablated.layout.length(TINY.history) == full.layout.length(TINY.history) - TINY.resampler_tokens
+
+
+def test_loss_terms_and_masking(model: PolicyModel) -> None:
+    model.train()
+    batch = make_batch()
+    batch["action_mask"][0, -1, 1:] = False
+    batch["step_mask"][1, -1] = False
+    batch["action_mask"][1, -1] = False
+    batch["future_mask"][2, 1:] = False
+    batch["progress_mask"][0] = False
+    torch.manual_seed(3)
+    total, terms = policy_loss(run(model, batch, train_inputs=True), batch, TINY)
+    assert set(terms) == {"arm", "gripper", "kl", "progress", "future_static", "future_wrist"}
+    weighted = terms["arm"] + 0.01 * terms["gripper"] + terms["kl"] + terms["progress"]
+    weighted = weighted + 0.1 * (terms["future_static"] + terms["future_wrist"])
+    assert torch.allclose(total, weighted) and all(torch.isfinite(v) for v in terms.values())
+    # What the masks switch off may hold anything: the loss is the same.
+    junk = {k: v.clone() for k, v in batch.items()}
+    junk["actions"][0, -1, 1:] = 5.0
+    junk["future_static"][2, 1:] = 0
+    junk["progress"][0] = 7.0
+    torch.manual_seed(3)
+    total_junk, _ = policy_loss(run(model, junk, train_inputs=True), junk, TINY)
+    assert torch.allclose(total, total_junk)
+    # ... while the same change to kept entries moves it (control).
+    junk["progress"][1] = 7.0
+    torch.manual_seed(3)
+    assert not torch.allclose(policy_loss(run(model, junk, train_inputs=True), junk, TINY)[0], total)
+    with pytest.raises(ValueError, match="posterior"):
+        policy_loss(run(model, batch), batch, TINY)
