@@ -92,6 +92,7 @@ def test_z_is_zero_at_inference_and_sampled_in_training(model: PolicyModel) -> N
     hook.remove()
     arm, grip = model.action_head.decode(feats["act"], torch.zeros(feats["act"].shape[0], TINY.latent))
     assert torch.equal(arm.unflatten(0, plain.arm.shape[:2]), plain.arm)
+    assert torch.equal(grip.unflatten(0, plain.arm.shape[:2]), plain.gripper_logit)
     model.train()
     torch.manual_seed(1)
     sampled = run(model, batch, train_inputs=True)
