@@ -8,6 +8,7 @@ version, every required channel with the expected schema, and the same steps on 
 
 from __future__ import annotations
 
+import io
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +19,7 @@ from mcap.exceptions import EndOfFile, InvalidMagic, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
+from mcap.summary import Summary
 
 from grmg.episodes.channels import CAMERAS, CHANNELS, TOPIC_ACTION, TOPIC_CAMERA, TOPIC_EE_POSE, TOPIC_STATE
 from grmg.episodes.channels import required_topics as _required
@@ -25,6 +27,7 @@ from grmg.episodes.codec import decode_action, decode_image, decode_pose, decode
 from grmg.episodes.errors import EpisodeError
 from grmg.episodes.schema import METADATA_NAME, EpisodeMeta
 
+MAGIC = b"\x89MCAP0\r\n"  # at the start and at the very end of every complete MCAP file
 # Everything the mcap library or a damaged byte stream can raise while parsing records.
 PARSE_ERRORS = (McapError, EndOfFile, InvalidMagic, ValueError, struct.error, KeyError, zstandard.ZstdError)
 
@@ -68,7 +71,7 @@ def scan(path: Path, tolerate_truncation: bool) -> RawEpisode:
     except OSError as e:
         raise EpisodeError(path, f"cannot open: {e}") from None
     try:
-        if fh.read(8) != b"\x89MCAP0\r\n":
+        if fh.read(8) != MAGIC:
             raise EpisodeError(path, "not an MCAP file (bad magic)")
         fh.seek(0)
         try:
@@ -160,15 +163,30 @@ def read_episode(path: str | Path) -> Episode:
     return Episode(raw.meta, images, states, poses, actions, times)
 
 
-def read_meta(path: str | Path) -> EpisodeMeta:
-    """The episode's metadata from the summary index only (no message data is read)."""
-    path = Path(path)
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """What the MCAP summary section says about an episode, read without touching any message."""
+
+    meta: EpisodeMeta
+    message_counts: dict[str, int]  # topic -> number of messages (summary statistics)
+    start_ns: int  # log time of the first message
+    end_ns: int  # log time of the last message
+
+
+def _read_index(path: Path) -> tuple[Summary | None, EpisodeMeta]:
+    """The summary section (None when the file has none) and the last episode metadata record."""
     try:
         with open(path, "rb") as fh:
-            if fh.read(8) != b"\x89MCAP0\r\n":
+            if fh.read(8) != MAGIC:
                 raise EpisodeError(path, "not an MCAP file (bad magic)")
+            size = fh.seek(0, io.SEEK_END)
+            fh.seek(max(size - len(MAGIC), 0))
+            if size < 2 * len(MAGIC) or fh.read(len(MAGIC)) != MAGIC:  # a torn tail loses the closing magic
+                raise EpisodeError(path, "truncated: the file does not end with the MCAP footer magic")
             fh.seek(0)
-            records = [m for m in SeekingReader(fh).iter_metadata() if m.name == METADATA_NAME]
+            reader = SeekingReader(fh)
+            summary = reader.get_summary()
+            records = [m for m in reader.iter_metadata() if m.name == METADATA_NAME]
     except EpisodeError:
         raise
     except OSError as e:
@@ -178,6 +196,23 @@ def read_meta(path: str | Path) -> EpisodeMeta:
     if not records:
         raise EpisodeError(path, f"no {METADATA_NAME!r} metadata record")
     try:
-        return EpisodeMeta.from_record(dict(records[-1].metadata))
+        return summary, EpisodeMeta.from_record(dict(records[-1].metadata))
     except ValueError as e:
         raise EpisodeError(path, f"bad episode metadata: {e}") from None
+
+
+def read_meta(path: str | Path) -> EpisodeMeta:
+    """The episode's metadata from the summary index only (no message data is read)."""
+    return _read_index(Path(path))[1]
+
+
+def read_summary(path: str | Path) -> EpisodeSummary:
+    """The metadata and the per-channel message statistics, still without reading any message, so
+    listing a folder of long episodes stays cheap."""
+    path = Path(path)
+    summary, meta = _read_index(path)
+    if summary is None or summary.statistics is None:
+        raise EpisodeError(path, "no summary statistics (the file was not written by grmg.episodes)")
+    stats = summary.statistics
+    counts = {ch.topic: stats.channel_message_counts.get(cid, 0) for cid, ch in summary.channels.items()}
+    return EpisodeSummary(meta, counts, stats.message_start_time, stats.message_end_time)
