@@ -50,19 +50,24 @@ def make_meta(**overrides) -> EpisodeMeta:
     return EpisodeMeta(**fields)
 
 
-@pytest.fixture(scope="module")
-def frames():
-    """12 real observations and the actions taken from them."""
-    env = TabletopEnv(EnvConfig(render=True, image_size=64))
+def sim_frames(n: int = 12, image_size: int = 64) -> list:
+    """``n`` real observations and the actions taken from them (shared with the folder tests)."""
+    env = TabletopEnv(EnvConfig(render=True, image_size=image_size))
     obs = env.reset(seed=3)
     rng = np.random.default_rng(0)
     out = []
-    for i in range(12):
-        action = np.concatenate([rng.uniform(-0.02, 0.02, 3), rng.uniform(-0.1, 0.1, 3), [float(i < 6)]])
+    for i in range(n):
+        action = np.concatenate([rng.uniform(-0.02, 0.02, 3), rng.uniform(-0.1, 0.1, 3), [float(i < n // 2)]])
         out.append((obs, action))
         obs = env.step(action)
     env.close()
     return out
+
+
+@pytest.fixture(scope="module")
+def frames():
+    """12 real observations and the actions taken from them."""
+    return sim_frames()
 
 
 def write(folder: Path, meta: EpisodeMeta, frames, with_actions: bool = True, success: bool | None = True) -> Path:
