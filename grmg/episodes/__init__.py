@@ -19,6 +19,7 @@ from grmg.episodes.folder import (
 from grmg.episodes.reader import Episode, read_episode, read_meta
 from grmg.episodes.recovery import RecoveryResult, recover_folder, recover_partial
 from grmg.episodes.schema import SCHEMA_VERSION, EpisodeMeta, new_episode_id, validate_id
+from grmg.episodes.video import import_video
 from grmg.episodes.writer import EpisodeWriter, WriterConfig
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "RecoveryResult",
     "WriterConfig",
     "episode_path",
+    "import_video",
     "list_episodes",
     "list_trash",
     "new_episode_id",
