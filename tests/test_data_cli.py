@@ -1,0 +1,112 @@
+"""`grmg data list | verify | label | trash | restore | import-video` through `grmg.cli.main`: output,
+exit codes, and one-line errors (never a traceback) for user mistakes."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_episodes import make_meta, sim_frames, write
+from test_video import write_video
+
+from grmg.cli import main
+from grmg.episodes import read_episode
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return sim_frames(n=6)
+
+
+@pytest.fixture
+def folder(tmp_path, frames):
+    write(tmp_path, make_meta(id="ep-a", variant="B"), frames)
+    write(tmp_path, make_meta(id="ep-b", annotation="no_text", instruction="", source="play"), frames, success=None)
+    return tmp_path
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def user_error(capsys, *argv: str) -> str:
+    with pytest.raises(SystemExit) as info:
+        main(list(argv))
+    assert isinstance(info.value.code, str), "a user error ends with a message, not a bare exit status"
+    return info.value.code
+
+
+def test_list_text_and_json(capsys, folder):
+    (folder / "junk.mcap").write_bytes(b"junk" * 10)
+    code, out, _ = run(capsys, "data", "list", str(folder))
+    lines = out.splitlines()
+    assert code == 0 and len(lines) == 4
+    a, b, junk, footer = lines
+    assert a.split()[:5] == ["ep-a", "full", "open", "the", "drawer"]
+    assert "6 frames" in a and "0.6s" in a and "variant B" in a and "expert" in a and "success yes" in a
+    assert "recovered no" in a
+    assert b.split()[:3] == ["ep-b", "no_text", "—"] and "play" in b and "success ?" in b
+    assert junk.startswith("junk") and "BAD: not an MCAP file (bad magic)" in junk
+    assert footer == "2 episodes (1 full, 1 no_text, 0 no_action); 1 bad"
+
+    code, out, _ = run(capsys, "data", "list", str(folder), "--json")
+    rows = {row["id"]: row for row in json.loads(out)}
+    assert rows["ep-a"]["meta"]["instruction"] == "open the drawer" and rows["ep-a"]["frames"] == 6
+    assert rows["ep-b"]["meta"]["success"] is None and rows["junk"]["meta"] is None
+    assert "bad magic" in rows["junk"]["error"]
+
+
+def test_verify_exit_codes(capsys, folder):
+    code, out, _ = run(capsys, "data", "verify", str(folder))
+    assert code == 0 and out.splitlines()[:2] == ["ok   ep-a.mcap", "ok   ep-b.mcap"]
+    data = (folder / "ep-a.mcap").read_bytes()
+    (folder / "ep-c.mcap").write_bytes(data[:-100])
+    code, out, _ = run(capsys, "data", "verify", str(folder), "--json")
+    assert code == 1
+    (bad,) = [row for row in json.loads(out) if row["error"]]
+    assert bad["id"] == "ep-c" and "truncated" in bad["error"]
+
+
+def test_label_set_clear_and_errors(capsys, folder):
+    code, out, _ = run(capsys, "data", "label", str(folder), "ep-b", "  lift the red block ")
+    assert code == 0 and "annotation full" in out and "'lift the red block'" in out
+    assert read_episode(folder / "ep-b.mcap").meta.instruction == "lift the red block"
+    code, out, _ = run(capsys, "data", "label", str(folder), "ep-a", "--clear")
+    assert code == 0 and "annotation no_text" in out
+    assert read_episode(folder / "ep-a.mcap").meta.annotation == "no_text"
+
+    assert "'../x'" in user_error(capsys, "data", "label", str(folder), "../x", "hello")
+    assert "'nope'" in user_error(capsys, "data", "label", str(folder), "nope", "hello")
+    assert "at most 500" in user_error(capsys, "data", "label", str(folder), "ep-a", "z" * 501)
+    assert "control characters" in user_error(capsys, "data", "label", str(folder), "ep-a", "two\nlines")
+    assert "--clear" in user_error(capsys, "data", "label", str(folder), "ep-a")
+    assert "--clear" in user_error(capsys, "data", "label", str(folder), "ep-a", "text", "--clear")
+    missing = folder / "no-such-folder"
+    assert str(missing) in user_error(capsys, "data", "list", str(missing))
+
+
+def test_trash_and_restore(capsys, folder):
+    code, out, _ = run(capsys, "data", "trash", str(folder), "ep-a")
+    assert code == 0 and str(folder / "trash" / "ep-a.mcap") in out
+    code, out, _ = run(capsys, "data", "list", str(folder), "--trash")
+    assert out.splitlines()[0].startswith("ep-a") and out.splitlines()[-1].startswith("1 episodes")
+    assert "'ep-a'" in user_error(capsys, "data", "trash", str(folder), "ep-a")
+    code, out, _ = run(capsys, "data", "restore", str(folder), "ep-a")
+    assert code == 0 and (folder / "ep-a.mcap").exists()
+
+
+def test_import_video(capsys, tmp_path):
+    clip = write_video(tmp_path / "clip.avi", "MJPG", n=5)
+    out_dir = tmp_path / "rec"
+    code, out, _ = run(capsys, "data", "import-video", str(clip), "--text", "wave", "--out", str(out_dir),
+                       "--size", "48", "--quiet")
+    assert code == 0 and out.startswith("wrote ")
+    ep = read_episode(out.split()[-1])
+    assert ep.meta.annotation == "no_action" and ep.images["static"].shape == (5, 48, 48, 3)
+    message = user_error(capsys, "data", "import-video", str(tmp_path / "nope.mp4"), "--text", "x", "--out", "o")
+    assert "nope.mp4" in message
+    (tmp_path / "bad.webm").write_bytes(b"\x1a\x45\xdf\xa3 not really webm")
+    assert "bad.webm" in user_error(capsys, "data", "import-video", str(tmp_path / "bad.webm"), "--text", "x",
+                                    "--out", str(out_dir))
