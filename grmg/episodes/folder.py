@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from grmg.episodes.entries import EpisodeEntry, full_entry, summary_entry
 from grmg.episodes.layout import RELABEL_SUFFIX, TRASH, episode_files, episode_path, id_of, require_folder
-from grmg.episodes.recovery import _is_locked, recover_folder
+from grmg.episodes.recovery import is_locked, recover_folder
 from grmg.episodes.relabel import clean_relabel_leftovers, relabel, validate_label
 from grmg.episodes.trash import list_trash, restore, trash
 from grmg.episodes.writer import EPISODE_SUFFIX, PARTIAL_SUFFIX
@@ -70,7 +70,7 @@ def verify_folder(folder: str | Path, progress: bool = False) -> list[EpisodeEnt
         (EPISODE_SUFFIX + RELABEL_SUFFIX, "copy left by an interrupted relabel"),
     ):
         for path in sorted(folder.glob("*" + suffix)):
-            if path.is_file() and not _is_locked(path):
+            if path.is_file() and not is_locked(path):
                 error = f"{what}; open the folder (grmg data list) to resolve it"
                 entries.append(EpisodeEntry(path, id_of(path, suffix), None, None, None, error))
     return sorted(entries, key=lambda e: (e.id, e.path.name))

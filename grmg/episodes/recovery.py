@@ -33,7 +33,7 @@ class RecoveryResult:
     reason: str  # what happened, also written to <quarantined>.reason.txt
 
 
-def _is_locked(path: Path) -> bool:
+def is_locked(path: Path) -> bool:
     """True while a live EpisodeWriter holds the file (a killed one's lock is gone)."""
     with open(path, "rb") as fh:
         try:
@@ -44,7 +44,7 @@ def _is_locked(path: Path) -> bool:
         return False
 
 
-def _quarantine(path: Path, reason: str) -> Path:
+def quarantine(path: Path, reason: str) -> Path:
     qdir = path.parent / QUARANTINE
     durable_mkdir(qdir)
     target = qdir / path.name
@@ -68,11 +68,11 @@ def recover_partial(path: str | Path, config: WriterConfig | None = None) -> Rec
     path = Path(path)
     if not path.name.endswith(PARTIAL_SUFFIX):
         raise ValueError(f"{path}: not a {PARTIAL_SUFFIX} file")
-    if _is_locked(path):
+    if is_locked(path):
         raise EpisodeError(path, "still being recorded by a live writer (file is locked)")
 
     def give_up(reason: str) -> RecoveryResult:
-        return RecoveryResult(path, _quarantine(path, f"not recovered: {reason}"), None, 0, reason)
+        return RecoveryResult(path, quarantine(path, f"not recovered: {reason}"), None, 0, reason)
 
     try:
         raw = scan(path, tolerate_truncation=True)
@@ -115,13 +115,13 @@ def recover_partial(path: str | Path, config: WriterConfig | None = None) -> Rec
     dropped = max((len(raw.messages[t]) for t in topics), default=0) - n
     tail = raw.error or "no footer"
     reason = f"recovered {n} complete frames into {final.name}; {dropped} partly read frames dropped; {tail}"
-    return RecoveryResult(path, _quarantine(path, reason), final, n, reason)
+    return RecoveryResult(path, quarantine(path, reason), final, n, reason)
 
 
 def recover_folder(folder: str | Path) -> list[RecoveryResult]:
     """Recover every partial in a folder that no live writer holds: call when opening a recordings folder."""
     results = []
     for partial in sorted(Path(folder).glob("*" + PARTIAL_SUFFIX)):
-        if not _is_locked(partial):
+        if not is_locked(partial):
             results.append(recover_partial(partial))
     return results

@@ -31,7 +31,7 @@ from grmg.episodes.errors import EpisodeError
 from grmg.episodes.layout import RELABEL_SUFFIX, episode_path
 from grmg.episodes.mcapio import fsync_dir
 from grmg.episodes.reader import PARSE_ERRORS, read_episode, read_meta
-from grmg.episodes.recovery import _is_locked, _quarantine
+from grmg.episodes.recovery import is_locked, quarantine
 from grmg.episodes.schema import METADATA_NAME, EpisodeMeta
 from grmg.episodes.writer import WriterConfig
 
@@ -110,7 +110,7 @@ def _open_locked(tmp: Path, original: Path) -> BinaryIO:
         try:
             fh = open(tmp, "xb")  # noqa: SIM115 -- closed by relabel
         except FileExistsError:
-            if _is_locked(tmp):
+            if is_locked(tmp):
                 raise EpisodeError(original, "is being relabelled by another process right now") from None
             tmp.unlink()  # a killed relabel's copy: the original is intact, the copy is worthless
             continue
@@ -158,7 +158,7 @@ def clean_relabel_leftovers(folder: str | Path) -> list[str]:
     returns one line per file handled. Copies held by a live relabel are left alone."""
     notes = []
     for tmp in sorted(Path(folder).glob("*" + RELABEL_SUFFIX)):
-        if not tmp.is_file() or _is_locked(tmp):
+        if not tmp.is_file() or is_locked(tmp):
             continue
         original = tmp.with_name(tmp.name[: -len(RELABEL_SUFFIX)])
         if original.is_file():
@@ -166,7 +166,7 @@ def clean_relabel_leftovers(folder: str | Path) -> list[str]:
             notes.append(f"removed {tmp.name}: a relabel was interrupted; {original.name} is unchanged")
         else:
             reason = f"a relabel was interrupted and {original.name} is gone: this may be the only copy"
-            target = _quarantine(tmp, reason)
+            target = quarantine(tmp, reason)
             notes.append(f"quarantined {tmp.name} to {target}: {reason}")
     if notes:
         fsync_dir(Path(folder))
