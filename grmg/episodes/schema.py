@@ -15,6 +15,8 @@ import secrets
 from dataclasses import asdict, dataclass, fields, replace
 from datetime import UTC, datetime
 
+from grmg.episodes.labels import validate_label
+
 SCHEMA_VERSION = 1
 METADATA_NAME = "episode"
 
@@ -89,6 +91,13 @@ class EpisodeMeta:
             raise bad("instruction", "must be empty for annotation 'no_text'")
         if self.annotation in ("full", "no_action") and not self.instruction.strip():
             raise bad("instruction", f"must be non-empty for annotation {self.annotation!r}")
+        if self.instruction:
+            try:
+                label = validate_label(self.instruction)
+            except ValueError as e:
+                raise bad("instruction", f"is not a valid label ({e})") from None
+            if label != self.instruction:
+                raise bad("instruction", "must not start or end with whitespace")
         if self.embodiment == "video" and self.annotation != "no_action":
             raise bad("annotation", "must be 'no_action' for embodiment 'video' (a video has no actions)")
         hz = self.control_hz
