@@ -18,9 +18,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from grmg.episodes.entries import EpisodeEntry, full_entry, summary_entry
+from grmg.episodes.labels import validate_label
 from grmg.episodes.layout import RELABEL_SUFFIX, TRASH, episode_files, episode_path, id_of, require_folder
 from grmg.episodes.recovery import is_locked, recover_folder
-from grmg.episodes.relabel import clean_relabel_leftovers, relabel, validate_label
+from grmg.episodes.relabel import clean_relabel_leftovers, relabel
 from grmg.episodes.trash import list_trash, restore, trash
 from grmg.episodes.writer import EPISODE_SUFFIX, PARTIAL_SUFFIX
 

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from grmg.episodes.relabel import validate_label
+from grmg.episodes.labels import validate_label
 from grmg.episodes.schema import EpisodeMeta, new_episode_id
 from grmg.episodes.writer import EpisodeWriter
 
