@@ -36,7 +36,7 @@ def control_rates(steps: int) -> dict[str, float]:
     it = iter(actions)
     control = _rate(lambda: env.step(next(it)), steps)
     q, (pos, rot) = env.data.qpos[:7].copy(), env.ee_pose()
-    ik = _rate(lambda: env.controller.solve(q, pos, rot), steps)
+    ik = _rate(lambda: env.robot.controller.solve(q, pos, rot), steps)
     physics = _rate(lambda: [mujoco.mj_step(env.model, env.data) for _ in range(env.n_substeps)], steps)
     return {"control": control, "ik": ik, "physics": physics, "substeps": env.n_substeps}
 

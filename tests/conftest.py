@@ -13,10 +13,11 @@ from grmg.sim.world import BlockState, WorldState
 def env_cache():
     cache: dict[tuple, TabletopEnv] = {}
 
-    def get(variant: str = "A", render: bool = False, image_size: int = 128) -> TabletopEnv:
-        key = (variant, render, image_size)
+    def get(variant: str = "A", render: bool = False, image_size: int = 128, embodiment: str = "arm") -> TabletopEnv:
+        key = (variant, render, image_size, embodiment)
         if key not in cache:
-            cache[key] = TabletopEnv(EnvConfig(variant=variant, render=render, image_size=image_size))
+            config = EnvConfig(variant=variant, render=render, image_size=image_size, embodiment=embodiment)
+            cache[key] = TabletopEnv(config)
         return cache[key]
 
     yield get

@@ -3,7 +3,8 @@
 import mujoco
 import numpy as np
 
-from grmg.sim.arm import EE_OFFSET, JOINT_RANGES, ik_model_xml
+from grmg.sim.arm import JOINT_RANGES, ik_model_xml
+from grmg.sim.gripper import EE_OFFSET
 
 # Franka Emika Panda, Craig's convention: (a, d, alpha) per joint, then the flange.
 PANDA_DH = [

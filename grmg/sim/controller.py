@@ -13,7 +13,8 @@ import mink
 import mujoco
 import numpy as np
 
-from grmg.sim.arm import ARM_JOINTS, EE_SITE, HOME_Q, JOINT_VEL_LIMITS, ik_model_xml
+from grmg.sim.arm import ARM_JOINTS, HOME_Q, JOINT_VEL_LIMITS, ik_model_xml
+from grmg.sim.gripper import EE_SITE
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,12 @@ Action contract (DESIGN.md): ``[dx, dy, dz, droll, dpitch, dyaw, gripper]`` with
 *current EE frame* (metres, radians; rotation delta is ``Rz(yaw) Ry(pitch) Rx(roll)`` applied on
 the right), gripper 1 = open, 0 = closed. One action is one control step (10 Hz by default);
 physics runs ``physics_dt`` substeps underneath.
+
+Embodiments (``EnvConfig.embodiment``, grmg/sim/embodiments.py): ``"arm"`` is the Franka-like arm
+driven by mink IK; ``"hand"`` is the same hand floating with no arm (the stand-in for human videos),
+driven by servos on the EE pose itself. The API, the action semantics (EE-frame deltas, saturation,
+NaN rejection) and the observation layout are the same for both; only ``Observation.joints``
+differs: the arm's 7 joint angles, or ``zeros(7)`` for the hand, which has no arm joints.
 """
 
 from __future__ import annotations
@@ -13,8 +19,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from grmg.sim.arm import ARM_JOINTS, EE_SITE, FINGER_JOINTS, FINGER_MAX, HOME_Q
-from grmg.sim.controller import ControllerConfig, EEController
+from grmg.sim.controller import ControllerConfig
+from grmg.sim.embodiments import embodiment_class
+from grmg.sim.gripper import EE_SITE, FINGER_JOINTS, FINGER_MAX, GRIPPER_ACTUATOR
 from grmg.sim.rotations import euler_to_mat, mat_to_quat, quat_to_mat
 from grmg.sim.scene import (
     BLOCK_COLORS,
@@ -45,7 +52,8 @@ class EnvConfig:
     control_hz: float = 10.0
     render: bool = True  # render both cameras into every observation
     fast_render: bool = True
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)  # the arm's IK
+    embodiment: str = "arm"  # "arm" or "hand" (floating gripper, no arm)
 
 
 @dataclass
@@ -54,7 +62,7 @@ class Observation:
     ee_pos: np.ndarray  # (3,) world frame
     ee_quat: np.ndarray  # (4,) w, x, y, z
     gripper: float  # opening width, m
-    joints: np.ndarray  # (7,) arm joint positions
+    joints: np.ndarray  # (7,) arm joint positions; zeros for the hand embodiment
 
     def state_vector(self) -> np.ndarray:
         """EE position, EE quaternion, gripper opening, joint positions: 15 floats."""
@@ -88,18 +96,18 @@ class TabletopEnv:
     def __init__(self, config: EnvConfig = EnvConfig()) -> None:
         self.config = config
         self.variant = get_variant(config.variant)
-        xml = scene_xml(self.variant, RenderSettings(config.image_size, config.fast_render))
+        robot = embodiment_class(config.embodiment)
+        xml = scene_xml(self.variant, RenderSettings(config.image_size, config.fast_render), config.embodiment)
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.control_dt = 1.0 / config.control_hz
         self.n_substeps = max(1, round(self.control_dt / self.model.opt.timestep))
-        self.controller = EEController(self.control_dt, config.controller)
+        self.robot = robot(self.model, self.control_dt, config.controller)
         self._renderer: mujoco.Renderer | None = None
         self.light_on = False
         self._button_latched = False
         m = self.model
-        self._arm_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS])
-        self._arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in ARM_JOINTS])
+        self._gripper_ctrl = m.actuator(GRIPPER_ACTUATOR).id
         self._finger_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in FINGER_JOINTS])
         self._ee_site = m.site(EE_SITE).id
         self._block_qpos = {c: m.jnt_qposadr[m.joint(f"block_{c}").id] for c in BLOCK_COLORS}
@@ -115,12 +123,12 @@ class TabletopEnv:
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None) -> Observation:
         """Random but seed-deterministic start: drawer open or closed, door left or right, lamp on
-        or off, blocks scattered in the variant's start region, arm near home."""
+        or off, blocks scattered in the variant's start region, robot near home. The same seed gives
+        the same scene for every embodiment."""
         rng = np.random.default_rng(seed)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        q_arm = HOME_Q + rng.uniform(-0.05, 0.05, size=7)
-        d.qpos[self._arm_qpos] = q_arm
+        self.robot.reset(d, rng.uniform(-0.05, 0.05, size=7))
         d.qpos[self._finger_qpos] = FINGER_MAX
         d.qpos[self._drawer_qpos] = -DRAWER_TRAVEL if rng.random() < 0.5 else 0.0
         d.qpos[self._door_qpos] = DOOR_TRAVEL if rng.random() < 0.5 else -DOOR_TRAVEL
@@ -136,8 +144,7 @@ class TabletopEnv:
             adr = self._block_qpos[color]
             d.qpos[adr : adr + 3] = [xy[0], xy[1], BLOCK_HALF]
             d.qpos[adr + 3 : adr + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
-        d.ctrl[:7] = q_arm
-        d.ctrl[7] = FINGER_MAX
+        d.ctrl[self._gripper_ctrl] = FINGER_MAX
         self._set_light(bool(rng.random() < 0.5))
         self._button_latched = False
         mujoco.mj_forward(m, d)
@@ -168,9 +175,8 @@ class TabletopEnv:
     def _drive(self, target_pos: np.ndarray, target_rot: np.ndarray, gripper: float) -> Observation:
         m, d = self.model, self.data
         target_pos = np.clip(target_pos, WORKSPACE_LOW, WORKSPACE_HIGH)
-        q_target = self.controller.solve(d.qpos[self._arm_qpos], target_pos, target_rot)
-        d.ctrl[:7] = q_target
-        d.ctrl[7] = float(np.clip(gripper, 0.0, 1.0)) * FINGER_MAX
+        self.robot.command(d, target_pos, target_rot)
+        d.ctrl[self._gripper_ctrl] = float(np.clip(gripper, 0.0, 1.0)) * FINGER_MAX
         for _ in range(self.n_substeps):
             mujoco.mj_step(m, d)
             self._update_button()
@@ -208,7 +214,7 @@ class TabletopEnv:
             ee_pos=pos,
             ee_quat=mat_to_quat(rot),
             gripper=self.gripper_width(),
-            joints=self.data.qpos[self._arm_qpos].copy(),
+            joints=self.robot.joints(self.data),
         )
 
     def render(self, cameras: tuple[str, ...] = CAMERAS) -> dict[str, np.ndarray]:

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grmg.sim.arm import ARM_DEFAULTS, GRIPPER_COUPLING, arm_actuators_xml, arm_body_xml
+from grmg.sim.embodiments import embodiment_class
+from grmg.sim.gripper import GRIPPER_COUPLING, ROBOT_DEFAULTS
 from grmg.sim.variants import Variant
 
 BLOCK_COLORS = ("red", "green", "blue")
@@ -198,8 +199,9 @@ def _blocks_xml() -> str:
     return "".join(bodies)
 
 
-def scene_xml(variant: Variant, render: RenderSettings = RenderSettings()) -> str:
-    """Complete MJCF of the scene for ``variant``."""
+def scene_xml(variant: Variant, render: RenderSettings = RenderSettings(), embodiment: str = "arm") -> str:
+    """Complete MJCF of the scene for ``variant`` with the ``embodiment``'s robot in it."""
+    robot = embodiment_class(embodiment)
     size = render.image_size
     visual = (
         f'<global offwidth="{size}" offheight="{size}"/><quality shadowsize="0"/>'
@@ -214,7 +216,7 @@ def scene_xml(variant: Variant, render: RenderSettings = RenderSettings()) -> st
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <visual>{visual}<headlight ambient="0.35 0.35 0.35" diffuse="0.3 0.3 0.3"/></visual>
   <default>
-    {ARM_DEFAULTS}
+    {ROBOT_DEFAULTS}
     <default class="prop"><geom contype="1" conaffinity="3" friction="0.8 0.02 0.002"/></default>
   </default>
   <asset>
@@ -230,12 +232,12 @@ def scene_xml(variant: Variant, render: RenderSettings = RenderSettings()) -> st
     <geom name="table" type="box" pos="0.35 0 -0.025" size="0.6 0.62 0.025" material="table"
       contype="1" conaffinity="3"/>
     <camera name="static" pos="{_fmt(*cam_pos)}" xyaxes="{cam_xy}" fovy="52"/>
-    {arm_body_xml()}
+    {robot.body_xml()}
     {_cabinet_xml(variant)}
     {_door_xml(variant)}
     {_button_xml(variant)}
     {_blocks_xml()}
   </worldbody>
   {GRIPPER_COUPLING}
-  {arm_actuators_xml()}
+  {robot.actuators_xml()}
 </mujoco>"""
