@@ -1,9 +1,11 @@
 """Scripted-expert success per task and scene variant, from random resets.
 
-    python benchmarks/expert_success.py --seeds 25 [--variants A,B,C,D] [--tasks ...]
+    python benchmarks/expert_success.py --seeds 25 [--variants A,B,C,D] [--tasks ...] [--embodiment hand]
 
 Prints a table (and writes it as Markdown and JSON under benchmarks/results/) of successes over
 attempts. Seeds whose setup tasks fail are counted separately: they say nothing about the task.
+``--embodiment hand`` runs the same expert with the floating hand (no arm); its results go to
+``expert_success_hand.{md,json}`` unless ``--out`` says otherwise.
 """
 
 from __future__ import annotations
@@ -28,14 +30,16 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=25, help="demonstrations per task and variant")
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--tasks", default=",".join(TASKS))
-    parser.add_argument("--out", type=Path, default=RESULTS / "expert_success")
+    parser.add_argument("--embodiment", default="arm", choices=["arm", "hand"], help="robot body (default arm)")
+    parser.add_argument("--out", type=Path, help="results path without suffix (default results/expert_success[_hand])")
     args = parser.parse_args()
+    out = args.out or RESULTS / ("expert_success" if args.embodiment == "arm" else f"expert_success_{args.embodiment}")
     variants, tasks = args.variants.split(","), args.tasks.split(",")
     table: dict[str, dict[str, dict[str, int]]] = {}
     started = time.perf_counter()
     steps = 0
     for v in variants:
-        env = TabletopEnv(EnvConfig(variant=v, render=False))
+        env = TabletopEnv(EnvConfig(variant=v, render=False, embodiment=args.embodiment))
         for name in tqdm(tasks, desc=f"variant {v}"):
             cell = {"successes": 0, "attempts": 0, "setup_failed": 0}
             for seed in range(args.seeds):
@@ -60,16 +64,16 @@ def main() -> None:
         rows.append(f"| {name} | " + " | ".join(cells) + " |")
     worst = min(c["successes"] / max(1, c["attempts"]) for t in table.values() for c in t.values())
     md = (
-        f"# Scripted expert success\n\n{args.seeds} random resets per task and variant, "
+        f"# Scripted expert success ({args.embodiment})\n\n{args.seeds} random resets per task and variant, "
         f"{steps} measured control steps, {wall:.0f} s wall.\n\n{header}\n"
         + "\n".join(rows)
         + f"\n\nworst cell: {100 * worst:.1f}%\n"
     )
     print(md)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.with_suffix(".md").write_text(md)
-    args.out.with_suffix(".json").write_text(
-        json.dumps({"seeds": args.seeds, "wall_s": wall, "table": table}, indent=1)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".md").write_text(md)
+    out.with_suffix(".json").write_text(
+        json.dumps({"embodiment": args.embodiment, "seeds": args.seeds, "wall_s": wall, "table": table}, indent=1)
     )
 
 

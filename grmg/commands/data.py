@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from grmg.commands import data_generate
+
 
 def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     """Add the `data` group to the top-level parser and return its sub-parsers for the actions."""
@@ -13,4 +15,6 @@ def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
         help="list, verify, label, generate and import episodes in a recordings folder",
         description="Work with a folder of MCAP episodes (see recordings/README.md for the format).",
     )
-    return p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
+    actions = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
+    data_generate.register(actions)
+    return actions

@@ -255,12 +255,18 @@ def _stack(m: _Motion) -> Actions:
 
 
 def _free_spot(env: TabletopEnv, rng: np.random.Generator, avoid: list[np.ndarray]) -> np.ndarray:
+    """A random spot in the start region 8 cm from every block in ``avoid``; when the blocks leave no
+    such spot, the sampled one farthest from them (a block set down nearer is still set down)."""
     (x0, x1), (y0, y1) = env.variant.block_region
+    best, best_clearance = None, -1.0
     for _ in range(200):
         xy = rng.uniform([x0, y0], [x1, y1])
-        if all(np.linalg.norm(xy - a[:2]) > 0.08 for a in avoid):
+        clearance = min((np.linalg.norm(xy - a[:2]) for a in avoid), default=np.inf)
+        if clearance > 0.08:
             return np.array([xy[0], xy[1], BLOCK_HALF])
-    raise RuntimeError("no free spot on the table for a block")
+        if clearance > best_clearance:
+            best, best_clearance = xy, clearance
+    return np.array([best[0], best[1], BLOCK_HALF])
 
 
 def _unstack(m: _Motion) -> Actions:

@@ -1,0 +1,261 @@
+"""Growing a recordings folder with scripted demonstrations and unlabelled play (`grmg data generate`).
+
+Each expert episode is one task from a random reset (``grmg.sim.demos.demonstrate``): the setup
+tasks that make it feasible (stacking before unstacking, opening the drawer before placing) run
+first and are *not* recorded, so an episode always shows exactly the task its instruction names.
+A play episode is the expert chaining several random feasible tasks (``grmg.sim.play.play``) with
+no instruction. Recorded frames are the observation before each action, with the action taken from
+it, plus one last frame: the state that the success predicate accepted, with a hold-still action
+(zero deltas, the gripper as last commanded), so the goal state is in the episode.
+
+Episode ``i`` gets task ``tasks[i % T]`` and variant ``variants[(i % T + i // T) % V]``: every
+block of T episodes holds each task once and spreads them over the variants, and each task visits
+every variant in turn, so any N covers tasks and variants as evenly as N allows. Its seed (reset,
+expert style, phrasing) derives from ``--seed``, ``i`` and the attempt number only, so the same
+``--seed`` regenerates the same episodes (same frames, states, actions and metadata except ``id``
+and ``created``). An attempt whose setup is infeasible or whose demonstration fails is not written
+(failures are, with ``keep_failures``) and the next seed is tried.
+
+An exception or Ctrl-C while an episode is being written discards that episode's partial file: a
+generated episode is reproducible from its seed, so a truncated copy has no value. Only a kill
+that leaves no chance to clean up leaves a partial, which the recordings folder's recovery handles.
+No torch here (DESIGN.md arrows).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from grmg.episodes import EpisodeMeta, EpisodeWriter, new_episode_id
+from grmg.episodes.schema import ANNOTATIONS
+from grmg.sim.demos import SetupFailed, demonstrate
+from grmg.sim.env import EnvConfig, Observation, TabletopEnv
+from grmg.sim.play import play
+from grmg.sim.runner import DEFAULT_MAX_STEPS
+from grmg.sim.tasks import TASKS
+from grmg.sim.variants import TRAIN_VARIANTS, VARIANTS
+
+ATTEMPTS_PER_EPISODE = 20  # seeds tried for one episode before giving up on its task and variant
+# What each embodiment may record; the first is its default for expert episodes.
+EMBODIMENT_ANNOTATIONS = {"arm": ("full", "no_text", "no_action"), "hand": ("no_action",)}
+
+
+class GenerationError(RuntimeError):
+    """A task could not be demonstrated on a variant within ``ATTEMPTS_PER_EPISODE`` seeds."""
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    out: Path
+    episodes: int
+    tasks: tuple[str, ...] = tuple(TASKS)
+    variants: tuple[str, ...] = TRAIN_VARIANTS
+    annotation: str | None = None  # None: no_action for the hand, no_text for play, full otherwise
+    play: bool = False
+    play_tasks: int = 6  # tasks chained in one play episode
+    embodiment: str = "arm"
+    seed: int = 0
+    image_size: int = 128
+    keep_failures: bool = False
+    max_steps: int = DEFAULT_MAX_STEPS  # control steps allowed per task (setup tasks too)
+
+    def resolved(self) -> GenerateConfig:
+        """A validated copy with the default annotation filled in; ValueError names the bad option."""
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be at least 1; got {self.episodes}")
+        if self.max_steps < 1:
+            raise ValueError(f"--max-steps must be at least 1; got {self.max_steps}")
+        if not 16 <= self.image_size <= 1024:
+            raise ValueError(f"--image-size must be 16..1024 pixels; got {self.image_size}")
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if unknown or not self.tasks:
+            raise ValueError(f"unknown task(s) {unknown or self.tasks!r}; valid tasks: {', '.join(TASKS)}")
+        variants = tuple(v.upper() for v in self.variants)
+        bad = [v for v in variants if v not in VARIANTS]
+        if bad or not variants:
+            raise ValueError(f"unknown variant(s) {bad or variants!r}; valid variants: {', '.join(VARIANTS)}")
+        if self.embodiment not in EMBODIMENT_ANNOTATIONS:
+            choices = ", ".join(EMBODIMENT_ANNOTATIONS)
+            raise ValueError(f"unknown embodiment {self.embodiment!r}; choose one of {choices}")
+        if self.play and self.embodiment == "hand":
+            raise ValueError("--play records no text and the hand records no actions: an episode with neither")
+        annotation = self.annotation or ("no_text" if self.play else EMBODIMENT_ANNOTATIONS[self.embodiment][0])
+        if annotation not in ANNOTATIONS:
+            raise ValueError(f"unknown annotation {annotation!r}; choose one of {', '.join(ANNOTATIONS)}")
+        if annotation not in EMBODIMENT_ANNOTATIONS[self.embodiment]:
+            raise ValueError(
+                f"--embodiment {self.embodiment} stores no actions: the annotation must be no_action, not {annotation}"
+            )
+        if self.play:
+            if annotation != "no_text":
+                raise ValueError(f"--play episodes are unlabelled: the annotation must be no_text, not {annotation}")
+            if self.tasks != tuple(TASKS):
+                raise ValueError("--tasks does not apply to --play: play chains whatever tasks are feasible")
+            if self.play_tasks < 1:
+                raise ValueError(f"--play-tasks must be at least 1; got {self.play_tasks}")
+        return dataclasses.replace(self, variants=variants, annotation=annotation)
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """What episode ``index`` is, before it is simulated."""
+
+    index: int
+    task: str  # "" for play
+    variant: str
+    seed: int
+
+
+def episode_seed(base: int, index: int, attempt: int) -> int:
+    """A 31-bit seed that depends on nothing but its three inputs (NumPy's SeedSequence is stable)."""
+    return int(np.random.SeedSequence([base, index, attempt]).generate_state(1)[0] >> 1)
+
+
+def plan_episode(config: GenerateConfig, index: int, attempt: int = 0) -> EpisodePlan:
+    seed = episode_seed(config.seed, index, attempt)
+    if config.play:
+        return EpisodePlan(index, "", config.variants[index % len(config.variants)], seed)
+    n = len(config.tasks)
+    variant = config.variants[(index % n + index // n) % len(config.variants)]
+    return EpisodePlan(index, config.tasks[index % n], variant, seed)
+
+
+@dataclass
+class Timing:
+    """Where generation time goes: rendering, encoding + writing, and everything else (physics, IK,
+    the expert), which is the wall time minus the other two."""
+
+    render_s: float = 0.0
+    write_s: float = 0.0
+
+
+@dataclass
+class GenerateReport:
+    episodes: int = 0
+    frames: int = 0
+    failures_discarded: int = 0  # demonstrations that failed and were not written
+    setups_infeasible: int = 0  # attempts skipped because the task could not be set up
+    wall_s: float = 0.0
+    timing: Timing = field(default_factory=Timing)
+    paths: list[Path] = field(default_factory=list)
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+
+class _Recorder:
+    """One episode's writer fed from the expert's step callback, rendering only recorded frames
+    (setup steps run without images)."""
+
+    def __init__(self, env: TabletopEnv, writer: EpisodeWriter, timing: Timing) -> None:
+        self.env, self.writer, self.timing = env, writer, timing
+        self.with_actions = writer.meta.has_actions
+        self.last_gripper = 1.0
+
+    def __call__(self, obs: Observation, action: np.ndarray) -> None:
+        self._add(obs, np.asarray(action, dtype=float))
+
+    def finish(self) -> None:
+        """Add the final state (after the last action) with a hold-still action."""
+        self._add(self.env.observe(render=False), np.array([0, 0, 0, 0, 0, 0, self.last_gripper], dtype=float))
+
+    def _add(self, obs: Observation, action: np.ndarray) -> None:
+        started = time.perf_counter()
+        frame = dataclasses.replace(obs, images=self.env.render())
+        rendered = time.perf_counter()
+        self.writer.add_frame(frame, action if self.with_actions else None)
+        self.timing.render_s += rendered - started
+        self.timing.write_s += time.perf_counter() - rendered
+        self.last_gripper = float(action[6])
+
+
+def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan) -> EpisodeMeta:
+    if config.play or config.annotation == "no_text":
+        instruction = ""
+    else:
+        phrasings = TASKS[plan.task].instructions
+        instruction = phrasings[plan.seed % len(phrasings)]
+    return EpisodeMeta(
+        id=new_episode_id(),
+        annotation=config.annotation or "",
+        embodiment=config.embodiment,
+        source="play" if config.play else "expert",
+        control_hz=env.config.control_hz,
+        instruction=instruction,
+        task=plan.task,
+        variant=plan.variant,
+        seed=plan.seed,
+    )
+
+
+def _record(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport) -> bool:
+    """Simulate and write one attempt; True when an episode was written."""
+    writer = EpisodeWriter(config.out, _meta(config, env, plan))
+    try:
+        recorder = _Recorder(env, writer, report.timing)
+        if config.play:
+            env.reset(plan.seed)
+            play(env, config.play_tasks, plan.seed, on_step=recorder, max_steps=config.max_steps)
+            success = None
+        else:
+            task = TASKS[plan.task]
+            success = demonstrate(env, task, plan.seed, on_step=recorder, max_steps=config.max_steps).success
+        if success is False and not config.keep_failures:
+            writer.discard()
+            report.failures_discarded += 1
+            return False
+        recorder.finish()
+        save_started = time.perf_counter()
+        report.paths.append(writer.save(success=success))
+        report.timing.write_s += time.perf_counter() - save_started
+        report.frames += writer.frames
+        report.episodes += 1
+        return True
+    except SetupFailed:
+        writer.discard()
+        report.setups_infeasible += 1
+        return False
+    except BaseException:  # Ctrl-C included: the episode is reproducible from its seed
+        with contextlib.suppress(RuntimeError):  # raised if an interrupted save() had closed it
+            writer.discard()
+        writer.partial_path.unlink(missing_ok=True)
+        raise
+
+
+def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None] | None = None) -> GenerateReport:
+    """Write ``config.episodes`` episodes into ``config.out``; ``on_episode`` is called after each
+    one (progress bars). Raises GenerationError when an episode finds no usable seed."""
+    config = config.resolved()
+    report = GenerateReport()
+    envs: dict[str, TabletopEnv] = {}
+    started = time.perf_counter()
+    try:
+        for index in range(config.episodes):
+            for attempt in range(ATTEMPTS_PER_EPISODE):
+                plan = plan_episode(config, index, attempt)
+                if plan.variant not in envs:
+                    env_config = EnvConfig(plan.variant, config.image_size, render=False, embodiment=config.embodiment)
+                    envs[plan.variant] = TabletopEnv(env_config)
+                if _record(config, envs[plan.variant], plan, report):
+                    break
+            else:
+                raise GenerationError(
+                    f"episode {index}: {plan.task or 'play'} on variant {plan.variant} ({config.embodiment}) "
+                    f"gave no usable demonstration in {ATTEMPTS_PER_EPISODE} seeds"
+                )
+            report.wall_s = time.perf_counter() - started
+            if on_episode is not None:
+                on_episode(report)
+    finally:
+        report.wall_s = time.perf_counter() - started
+        for env in envs.values():
+            env.close()
+    return report

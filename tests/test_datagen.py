@@ -1,0 +1,163 @@
+"""`grmg data generate`: real expert episodes written, read back with the episode reader, and checked
+field by field for every annotation, the hand, play, determinism and the command line's errors."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grmg.cli import main
+from grmg.datagen import GenerateConfig, GenerationError, generate, plan_episode
+from grmg.episodes import read_episode
+from grmg.sim.tasks import TASKS
+
+FAST_TASKS = ("open_drawer", "turn_on_light", "lift_red_block")
+SIZE = 32
+
+
+def _generate(folder: Path, **options) -> list:
+    config = GenerateConfig(out=folder, image_size=SIZE, **options)
+    report = generate(config)
+    assert report.episodes == config.episodes == len(report.paths)
+    episodes = [read_episode(p) for p in report.paths]
+    assert report.frames == sum(len(e) for e in episodes)
+    return episodes
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("full")
+    return folder, _generate(folder, episodes=3, tasks=FAST_TASKS, variants=("A", "B"), seed=5)
+
+
+def test_full_episodes_carry_task_text_actions_and_success(full):
+    folder, episodes = full
+    config = GenerateConfig(out=folder, episodes=3, tasks=FAST_TASKS, variants=("A", "B"), seed=5)
+    for i, e in enumerate(episodes):
+        m, plan = e.meta, plan_episode(config, i)
+        assert (m.task, m.variant) == (plan.task, plan.variant) == (FAST_TASKS[i], "ABA"[i])
+        assert m.instruction in TASKS[m.task].instructions
+        assert (m.annotation, m.embodiment, m.source, m.control_hz, m.success) == ("full", "arm", "expert", 10.0, True)
+        assert isinstance(m.seed, int) and not m.recovered
+        assert len(e) > 3 and e.images["static"].shape == (len(e), SIZE, SIZE, 3)
+        assert e.actions is not None and e.actions.shape == (len(e), 7)
+        assert np.abs(e.states[:, 8:]).sum() > 0  # the arm's joints
+        # the last frame is the goal state, held still with the gripper as last commanded
+        np.testing.assert_array_equal(e.actions[-1, :6], np.zeros(6))
+        assert e.actions[-1, 6] == e.actions[-2, 6]
+    assert len(list(folder.iterdir())) == 3  # no partial files left behind
+
+
+def test_same_seed_gives_identical_episodes(full, tmp_path):
+    _, first = full
+    again = _generate(tmp_path, episodes=3, tasks=FAST_TASKS, variants=("A", "B"), seed=5)
+    other = _generate(tmp_path / "other", episodes=1, tasks=FAST_TASKS, variants=("A", "B"), seed=6)
+    for a, b in zip(first, again, strict=True):
+        assert a.meta.with_(id="x", created=b.meta.created) == b.meta.with_(id="x")
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_array_equal(a.actions, b.actions)
+        for cam in a.images:
+            np.testing.assert_array_equal(a.images[cam], b.images[cam])
+    assert other[0].meta.seed != first[0].meta.seed
+
+
+def test_no_text_and_no_action_keep_what_their_annotation_says(tmp_path):
+    no_text = _generate(tmp_path / "t", episodes=2, tasks=FAST_TASKS, annotation="no_text")
+    for e in no_text:
+        assert e.meta.annotation == "no_text" and e.meta.instruction == "" and e.meta.task in FAST_TASKS
+        assert e.actions is not None and e.actions.shape == (len(e), 7)
+    no_action = _generate(tmp_path / "a", episodes=2, tasks=FAST_TASKS, annotation="no_action")
+    for e in no_action:
+        assert e.meta.annotation == "no_action" and e.meta.instruction in TASKS[e.meta.task].instructions
+        assert e.actions is None and e.states.shape == (len(e), 15) and e.meta.embodiment == "arm"
+
+
+def test_hand_episodes_have_no_actions_and_no_arm_joints(tmp_path):
+    episodes = _generate(tmp_path, episodes=2, tasks=("turn_on_light", "lift_green_block"), embodiment="hand")
+    for e in episodes:
+        m = e.meta
+        assert (m.embodiment, m.annotation, m.source, m.success) == ("hand", "no_action", "expert", True)
+        assert m.instruction in TASKS[m.task].instructions
+        assert e.actions is None and len(e) > 3
+        np.testing.assert_array_equal(e.states[:, 8:], 0.0)  # Observation.joints is zeros(7) for the hand
+        assert np.ptp(e.states[:, :3], axis=0).max() > 0.05  # but the EE moved
+
+
+def test_play_episodes_chain_tasks_without_labels(tmp_path):
+    (e,) = _generate(tmp_path, episodes=1, play=True, play_tasks=2, variants=("C",))
+    m = e.meta
+    assert (m.annotation, m.source, m.instruction, m.task) == ("no_text", "play", "", "")
+    assert (m.variant, m.success) == ("C", None)
+    assert e.actions is not None and len(e) > 20
+
+
+def test_failures_are_retried_or_kept_on_request(tmp_path):
+    with pytest.raises(GenerationError, match="lift_red_block on variant A"):
+        generate(GenerateConfig(tmp_path / "x", 1, tasks=("lift_red_block",), image_size=SIZE, max_steps=3))
+    assert list((tmp_path / "x").iterdir()) == []  # every failed attempt was discarded
+    (kept,) = _generate(tmp_path / "k", episodes=1, tasks=("lift_red_block",), max_steps=3, keep_failures=True)
+    assert kept.meta.success is False and len(kept) == 4  # three steps and the final state
+
+
+def test_tasks_and_variants_cycle_evenly():
+    config = GenerateConfig(out=Path("unused"), episodes=60).resolved()
+    pairs = Counter((p.task, p.variant) for p in (plan_episode(config, i) for i in range(60)))
+    assert len(pairs) == 60 and set(pairs.values()) == {1}  # every task on every variant once
+    four = GenerateConfig(out=Path("unused"), episodes=8, tasks=FAST_TASKS[:2], variants=tuple("ABCD")).resolved()
+    assert len({(p.task, p.variant) for p in (plan_episode(four, i) for i in range(8))}) == 8
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--tasks", "open_drawer,fly"], "unknown task(s) ['fly']; valid tasks: open_drawer, close_drawer"),
+        (["--variants", "A,E"], "unknown variant(s) ['E']; valid variants: A, B, C, D"),
+        (["--embodiment", "hand", "--annotation", "full"], "hand stores no actions: the annotation must be no_action"),
+        (["--play", "--annotation", "full"], "--play episodes are unlabelled"),
+        (["--play", "--embodiment", "hand"], "neither"),
+        (["--play", "--tasks", "open_drawer"], "--tasks does not apply to --play"),
+        (["--episodes", "0"], "--episodes must be at least 1"),
+    ],
+)
+def test_cli_rejects_bad_options_clearly(tmp_path, args, message):
+    argv = ["data", "generate", "--out", str(tmp_path / "out"), "--episodes", "1", *args]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert message in str(exc.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_requires_out(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["data", "generate", "--episodes", "1"])
+    assert exc.value.code == 2 and "--out" in capsys.readouterr().err
+
+
+def test_ctrl_c_leaves_only_complete_episodes(tmp_path):
+    """A real Ctrl-C (SIGINT) to the command while it writes long play episodes."""
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(Path(__file__).parents[1])}
+    cmd = [sys.executable, "-m", "grmg.cli", "data", "generate", "--out", str(tmp_path), "--episodes", "20"]
+    proc = subprocess.Popen(
+        [*cmd, "--play", "--play-tasks", "8", "--image-size", str(SIZE)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob("*.mcap")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)  # into the next episode
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in out
+    assert not list(tmp_path.glob("*.partial"))
+    written = sorted(tmp_path.glob("*.mcap"))
+    assert 1 <= len(written) < 20
+    assert all(read_episode(p).meta.source == "play" for p in written)
