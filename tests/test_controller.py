@@ -1,4 +1,5 @@
-"""The EE controller: tracking, limits, saturation and bad input."""
+"""The EE controller: tracking, limits, saturation and bad input, for the arm and (where the contract
+is the same) the floating hand."""
 
 import numpy as np
 import pytest
@@ -7,14 +8,17 @@ from grmg.sim.arm import JOINT_RANGES
 from grmg.sim.rotations import rot_z, rotation_angle
 from grmg.sim.scene import WORKSPACE_HIGH, WORKSPACE_LOW
 
+EMBODIMENTS = pytest.mark.parametrize("embodiment", ["arm", "hand"])
+
 
 def _world_delta(env, dp_world, drot=(0, 0, 0), gripper=1.0):
     _, rot = env.ee_pose()
     return np.concatenate([rot.T @ np.asarray(dp_world), drot, [gripper]])
 
 
-def test_commanded_ee_motion_is_tracked(env_cache):
-    env = env_cache("A")
+@EMBODIMENTS
+def test_commanded_ee_motion_is_tracked(env_cache, embodiment):
+    env = env_cache("A", embodiment=embodiment)
     env.reset(0)
     start, _ = env.ee_pose()
     for _ in range(10):
@@ -30,8 +34,9 @@ def test_commanded_ee_motion_is_tracked(env_cache):
     np.testing.assert_allclose(after - before, [0, 0, -0.02], atol=0.003)
 
 
-def test_rotation_delta_is_in_ee_frame(env_cache):
-    env = env_cache("A")
+@EMBODIMENTS
+def test_rotation_delta_is_in_ee_frame(env_cache, embodiment):
+    env = env_cache("A", embodiment=embodiment)
     env.reset(1)
     _, r0 = env.ee_pose()
     for _ in range(3):
@@ -53,23 +58,25 @@ def test_random_actions_respect_joint_limits_and_stay_finite(env_cache):
             assert lo - 0.02 <= q <= hi + 0.02
 
 
-def test_unreachable_target_saturates_at_workspace_boundary(env_cache):
-    env = env_cache("A")
+@EMBODIMENTS
+def test_unreachable_target_saturates_at_workspace_boundary(env_cache, embodiment):
+    env = env_cache("A", embodiment=embodiment)
     env.reset(3)
     quat = env.observe(render=False).ee_quat
     for _ in range(40):
         obs = env.move_ee_to(np.array([-3.0, 0.1, 5.0]), quat, 1.0)
     # the target is clipped to the workspace box: the EE ends at its near, high boundary
     np.testing.assert_allclose(obs.ee_pos, [WORKSPACE_LOW[0], 0.1, WORKSPACE_HIGH[2]], atol=0.01)
-    # a corner of the box that the arm cannot reach: IK saturates, nothing diverges
+    # a corner of the box that the arm cannot reach: IK saturates, nothing diverges (the hand reaches it)
     for _ in range(40):
         obs = env.move_ee_to(np.array([0.8, 0.48, 0.45]), quat, 1.0)
         assert np.all(np.isfinite(env.data.qpos))
     assert np.all(obs.ee_pos <= WORKSPACE_HIGH + 0.01) and np.all(obs.ee_pos >= WORKSPACE_LOW - 0.01)
 
 
-def test_absolute_target_is_reached(env_cache):
-    env = env_cache("C")
+@EMBODIMENTS
+def test_absolute_target_is_reached(env_cache, embodiment):
+    env = env_cache("C", embodiment=embodiment)
     env.reset(4)
     quat = env.observe(render=False).ee_quat
     target = np.array([0.5, 0.15, 0.2])
@@ -89,8 +96,9 @@ def test_absolute_target_is_reached(env_cache):
         "not an action",
     ],
 )
-def test_bad_actions_raise_and_leave_simulator_unchanged(env_cache, bad):
-    env = env_cache("A")
+@EMBODIMENTS
+def test_bad_actions_raise_and_leave_simulator_unchanged(env_cache, bad, embodiment):
+    env = env_cache("A", embodiment=embodiment)
     env.reset(5)
     before = env.get_state()
     with pytest.raises(ValueError, match="action"):

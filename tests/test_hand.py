@@ -8,15 +8,9 @@ import pytest
 from grmg.sim.arm import ARM_JOINTS, HOME_Q
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, TabletopEnv
-from grmg.sim.hand import HOME_EE_POS
-from grmg.sim.rotations import rot_z, rotation_angle
+from grmg.sim.hand import HOME_EE_POS, TILT_LIMIT
 from grmg.sim.scene import BLOCK_COLORS, WORKSPACE_HIGH, WORKSPACE_LOW
 from grmg.sim.tasks import TASKS
-
-
-def _world_delta(env, dp_world, drot=(0, 0, 0), gripper=1.0):
-    _, rot = env.ee_pose()
-    return np.concatenate([rot.T @ np.asarray(dp_world), drot, [gripper]])
 
 
 def test_hand_scene_has_no_arm_and_the_static_camera_sees_the_hand(env_cache):
@@ -57,50 +51,18 @@ def test_one_seed_gives_one_scene_for_both_embodiments(env_cache):
     assert hand_obs.state_vector().shape == (15,)
 
 
-def test_commanded_motion_and_rotation_are_tracked_in_the_ee_frame(env_cache):
-    env = env_cache("A", embodiment="hand")
-    env.reset(0)
-    start, _ = env.ee_pose()
-    for _ in range(10):
-        env.step(_world_delta(env, [0.01, 0.015, -0.01]))
-    np.testing.assert_allclose(env.ee_pose()[0] - start, [0.10, 0.15, -0.10], atol=0.008)
-    before, _ = env.ee_pose()
-    env.step([0, 0, 0.02, 0, 0, 0, 1])  # EE z points down
-    env.step([0, 0, 0, 0, 0, 0, 1])
-    np.testing.assert_allclose(env.ee_pose()[0] - before, [0, 0, -0.02], atol=0.003)
-    _, r0 = env.ee_pose()
-    for _ in range(3):
-        env.step([0, 0, 0, 0, 0, 0.1, 1])
-    env.step([0, 0, 0, 0, 0, 0, 1])
-    assert rotation_angle(env.ee_pose()[1].T @ (r0 @ rot_z(0.3))) < 0.03
-
-
-def test_absolute_targets_are_reached_and_saturate_at_the_workspace(env_cache):
+def test_random_actions_keep_the_hand_finite_and_within_its_tilt_limits(env_cache):
+    """Tracking, saturation and bad input are tested for both embodiments in test_controller.py."""
     env = env_cache("B", embodiment="hand")
-    env.reset(4)
-    quat = env.observe(render=False).ee_quat
-    target = np.array([0.5, 0.15, 0.2])
-    for _ in range(25):
-        obs = env.move_ee_to(target, quat, 0.0)
-    assert np.linalg.norm(obs.ee_pos - target) < 0.005
-    assert obs.gripper < 0.01
-    for _ in range(30):
-        obs = env.move_ee_to(np.array([-3.0, 0.1, 5.0]), quat, 1.0)
-    np.testing.assert_allclose(obs.ee_pos, [WORKSPACE_LOW[0], 0.1, WORKSPACE_HIGH[2]], atol=0.01)
+    env.reset(2)
     rng = np.random.default_rng(0)
-    for _ in range(30):
+    tilt = [env.model.jnt_qposadr[env.model.joint(j).id] for j in ("hand_pitch", "hand_roll")]
+    for _ in range(40):
         env.step(np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.3, 0.3, 3), [rng.random()]]))
         assert np.all(np.isfinite(env.data.qpos))
-
-
-@pytest.mark.parametrize("bad", [[0, 0, np.nan, 0, 0, 0, 1], [0, 0, 0, 0, 0, 0]])
-def test_bad_actions_raise_and_leave_the_hand_untouched(env_cache, bad):
-    env = env_cache("A", embodiment="hand")
-    env.reset(5)
-    before = env.get_state()
-    with pytest.raises(ValueError, match="action"):
-        env.step(bad)
-    np.testing.assert_array_equal(before.qpos, env.get_state().qpos)
+        assert np.all(np.abs(env.data.qpos[tilt]) <= TILT_LIMIT + 0.02)
+        pos, _ = env.ee_pose()
+        assert np.all(pos >= WORKSPACE_LOW - 0.01) and np.all(pos <= WORKSPACE_HIGH + 0.01)
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ expert's scripts, the tasks and the cameras work unchanged on either.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -23,20 +24,14 @@ class Embodiment(ABC):
 
     name: str
     joint_names: tuple[str, ...]
+    # MJCF builders: the robot's <body> tree for the worldbody, and its <actuator> section (joint
+    # servos, then the gripper servo); static, because the scene XML is needed before any model exists
+    body_xml: Callable[[], str]
+    actuators_xml: Callable[[], str]
 
     def __init__(self, model: mujoco.MjModel, control_dt: float, controller: ControllerConfig) -> None:
         self._qpos = np.array([model.jnt_qposadr[model.joint(j).id] for j in self.joint_names])
         self._ctrl = np.array([model.actuator(f"act_{j}").id for j in self.joint_names])
-
-    @staticmethod
-    @abstractmethod
-    def body_xml() -> str:
-        """The robot's <body> tree for the scene's worldbody."""
-
-    @staticmethod
-    @abstractmethod
-    def actuators_xml() -> str:
-        """The <actuator> section: joint servos, then the gripper servo."""
 
     def set_joints(self, data: mujoco.MjData, q: np.ndarray) -> None:
         """Put the joints at ``q`` and hold them there."""
@@ -62,18 +57,12 @@ class ArmEmbodiment(Embodiment):
 
     name = "arm"
     joint_names = ARM_JOINTS
+    body_xml = staticmethod(arm_body_xml)
+    actuators_xml = staticmethod(arm_actuators_xml)
 
     def __init__(self, model: mujoco.MjModel, control_dt: float, controller: ControllerConfig) -> None:
         super().__init__(model, control_dt, controller)
         self.controller = EEController(control_dt, controller)
-
-    @staticmethod
-    def body_xml() -> str:
-        return arm_body_xml()
-
-    @staticmethod
-    def actuators_xml() -> str:
-        return arm_actuators_xml()
 
     def reset(self, data: mujoco.MjData, noise: np.ndarray) -> None:
         self.set_joints(data, HOME_Q + noise)
@@ -92,14 +81,8 @@ class HandEmbodiment(Embodiment):
 
     name = "hand"
     joint_names = HAND_JOINTS
-
-    @staticmethod
-    def body_xml() -> str:
-        return floating_hand_xml()
-
-    @staticmethod
-    def actuators_xml() -> str:
-        return floating_hand_actuators_xml()
+    body_xml = staticmethod(floating_hand_xml)
+    actuators_xml = staticmethod(floating_hand_actuators_xml)
 
     def reset(self, data: mujoco.MjData, noise: np.ndarray) -> None:
         # +-2 cm around the arm's home EE position, +-0.05 rad in yaw, pitch and roll
