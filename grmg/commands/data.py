@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from grmg.commands import data_folder
+from grmg.commands import data_folder, data_generate
 
 
 def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
@@ -17,4 +17,5 @@ def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     )
     actions = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
     data_folder.register(actions)
+    data_generate.register(actions)
     return actions
