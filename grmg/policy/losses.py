@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from grmg.policy.config import PolicyConfig
 from grmg.policy.cvae import kl_to_standard_normal
 from grmg.policy.heads import normalised_patches
-from grmg.policy.model import PolicyOutput
+from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import normalise_arm
 
 
@@ -57,3 +57,19 @@ def policy_loss(
     total = sum(weights[k] * v for k, v in terms.items())
     assert isinstance(total, torch.Tensor)
     return total, terms
+
+
+def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor]) -> PolicyOutput:
+    """The model on a collated training batch (dataset keys plus ``text``/``has_text``), with the true
+    chunks for the cVAE encoder and the future frames decoded. ``model`` may be a DDP wrapper."""
+    return model(
+        batch["static"],
+        batch["wrist"],
+        batch["states"],
+        batch["goal"],
+        batch["text"],
+        batch["has_text"],
+        actions=batch["actions"],
+        action_mask=batch["action_mask"],
+        decode_future=True,
+    )
