@@ -1,0 +1,209 @@
+"""Checkpoint folders: written atomically, read without pickle.
+
+A checkpoint is a folder:
+
+    config.json         {"format": "grmg-checkpoint", "version": 1, "task", "step", "model", "train"}
+    model.safetensors   the weights inference uses (the EMA weights when the Trainer wrote it)
+    train_state/        only in training checkpoints, see grmg/train/resume.py
+
+A training run keeps them as `<run>/checkpoints/step_00000500/`. A folder is first written as
+`.tmp-<name>-<pid>`, every file and directory fsynced, then renamed into place, so a crash at any
+moment leaves either the complete new folder or none (the stale `.tmp-*` is ignored and cleaned);
+older checkpoints are pruned only after the new one is in place.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import shutil
+import warnings
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from grmg.train.tree import cpu_copy
+
+FORMAT = "grmg-checkpoint"
+VERSION = 1
+CHECKPOINTS = "checkpoints"
+MODEL_FILE = "model.safetensors"
+CONFIG_FILE = "config.json"
+TRAIN_STATE = "train_state"
+RAW_MODEL_FILE = "model_raw.safetensors"
+_STEP_DIR = re.compile(r"^step_(\d+)$")
+
+
+def step_dir(run_dir: Path, step: int) -> Path:
+    return Path(run_dir) / CHECKPOINTS / f"step_{step:08d}"
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_folder(final: Path) -> Iterator[Path]:
+    """Yield an empty temporary folder; on success it replaces `final` atomically, on error it is removed."""
+    final = Path(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.parent / f".tmp-{final.name}-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        yield tmp
+        for sub in sorted(tmp.rglob("*"), key=lambda p: len(p.parts), reverse=True):
+            _fsync(sub)
+        _fsync(tmp)
+        if final.exists():  # rename cannot replace a non-empty folder: move the old one aside first
+            old = final.parent / f".old-{final.name}-{os.getpid()}"
+            os.rename(final, old)
+            os.rename(tmp, final)
+            shutil.rmtree(old)
+        else:
+            os.rename(tmp, final)
+        _fsync(final.parent)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def checkpoint_config(task: str, model_config: Mapping[str, Any], step: int | None, train: Mapping | None) -> dict:
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "task": task,
+        "step": step,
+        "model": dict(model_config),
+        "train": train,
+    }
+
+
+def write_checkpoint(
+    path: Path,
+    config: Mapping[str, Any],
+    state_dict: Mapping[str, torch.Tensor],
+    extra: Callable[[Path], None] | None = None,
+) -> Path:
+    """Write config.json + model.safetensors (+ whatever `extra(folder)` adds) atomically at `path`."""
+    with atomic_folder(path) as tmp:
+        (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=1))
+        save_file({k: cpu_copy(v) for k, v in state_dict.items()}, str(tmp / MODEL_FILE), metadata={"format": "pt"})
+        if extra is not None:
+            extra(tmp)
+    return Path(path)
+
+
+def save_model_checkpoint(
+    path: str | Path,
+    model_config: Mapping[str, Any],
+    state_dict: Mapping[str, torch.Tensor],
+    *,
+    task: str,
+    step: int | None = None,
+    train_config: Mapping[str, Any] | None = None,
+) -> Path:
+    """An inference checkpoint: what `load_checkpoint` reads back. `model_config` must be JSON-able and
+    enough for the model code to rebuild the architecture before loading the weights."""
+    config = checkpoint_config(task, model_config, step, dict(train_config) if train_config else None)
+    return write_checkpoint(Path(path), config, state_dict)
+
+
+def read_config(folder: Path) -> dict:
+    path = Path(folder) / CONFIG_FILE
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a readable checkpoint config ({e})") from e
+    if not isinstance(config, dict) or config.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} config (format field is {config.get('format')!r})")
+    if not isinstance(config.get("version"), int) or config["version"] > VERSION:
+        raise ValueError(f"{path}: checkpoint version {config.get('version')!r}; this code reads up to {VERSION}")
+    return config
+
+
+def _problem(folder: Path, training: bool) -> str | None:
+    """Why `folder` is not a usable checkpoint, or None when it is."""
+    try:
+        read_config(folder)
+    except ValueError as e:
+        return str(e)
+    required = [MODEL_FILE] + ([f"{TRAIN_STATE}/{RAW_MODEL_FILE}", f"{TRAIN_STATE}/state.json"] if training else [])
+    missing = [name for name in required if not (folder / name).is_file()]
+    return f"{folder}: missing {', '.join(missing)}" if missing else None
+
+
+def list_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """(step, folder) of every step-named folder of a run, oldest first; in-progress `.tmp-*` excluded."""
+    root = Path(run_dir) / CHECKPOINTS
+    if not root.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in root.iterdir() if p.is_dir() and (m := _STEP_DIR.match(p.name))]
+    return sorted(found)
+
+
+def latest_checkpoint(run_dir: str | Path, training: bool = False) -> Path | None:
+    """The newest complete checkpoint of a run (with resumable training state if `training`)."""
+    for _, folder in reversed(list_checkpoints(run_dir)):
+        problem = _problem(folder, training)
+        if problem is None:
+            return folder
+        warnings.warn(f"skipping checkpoint {problem}", stacklevel=2)
+    return None
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint folder itself, or the newest one of a run folder."""
+    path = Path(path)
+    if (path / CONFIG_FILE).exists():
+        problem = _problem(path, training=False)
+        if problem:
+            raise ValueError(problem)
+        return path
+    run_dir = path.parent if path.name == CHECKPOINTS else path
+    folder = latest_checkpoint(run_dir)
+    if folder is None:
+        raise FileNotFoundError(
+            f"no checkpoint at {path}: expected a folder with {CONFIG_FILE} + {MODEL_FILE}, "
+            f"or a run folder with {CHECKPOINTS}/step_*"
+        )
+    return folder
+
+
+def load_checkpoint(
+    path: str | Path, device: str | torch.device = "cpu", raw: bool = False
+) -> tuple[dict, dict[str, torch.Tensor]]:
+    """(config, state_dict) of a checkpoint folder or of a run's newest checkpoint.
+
+    The state dict is the inference (EMA) weights, or with `raw` the trained weights before averaging
+    (only training checkpoints have them). Reads safetensors and JSON only; never unpickles.
+    """
+    folder = resolve_checkpoint(path)
+    config = read_config(folder)
+    weights = folder / TRAIN_STATE / RAW_MODEL_FILE if raw else folder / MODEL_FILE
+    if not weights.is_file():
+        why = "only training checkpoints hold raw weights" if raw else "missing"
+        raise FileNotFoundError(f"{weights}: not in this checkpoint ({why})")
+    return config, load_file(str(weights), device=str(device))
+
+
+def prune(run_dir: str | Path, keep: int) -> None:
+    """Delete all but the newest `keep` checkpoints, and temporary folders left by a crashed writer."""
+    root = Path(run_dir) / CHECKPOINTS
+    if not root.is_dir():
+        return
+    for stale in root.glob(".tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+    for stale in root.glob(".old-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+    for _, folder in list_checkpoints(run_dir)[:-keep]:
+        shutil.rmtree(folder)

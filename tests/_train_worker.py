@@ -1,0 +1,64 @@
+"""The subprocess half of tests/test_train.py: a toy training run that SIGKILLs itself mid-step, or
+runs as one rank under torchrun and saves the weights it ends with."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+from pathlib import Path
+
+from safetensors.torch import save_file
+
+from grmg.train import TrainConfig, Trainer
+from grmg.train.toy import ToyRegression
+
+
+def toy_config(**overrides) -> TrainConfig:
+    settings = {
+        "steps": 20,
+        "batch_size": 8,
+        "lr": 1e-2,
+        "warmup_steps": 4,
+        "log_every": 1,
+        "ckpt_every": 5,
+        "seed": 7,
+        "device": "cpu",
+    }
+    return TrainConfig(**(settings | overrides))
+
+
+class KilledMidStep(ToyRegression):
+    """Dies by SIGKILL inside the loss of step `kill_at` (1-based), like a crash or an OOM kill."""
+
+    def __init__(self, kill_at: int, **kwargs):
+        super().__init__(**kwargs)
+        self.kill_at, self.calls = kill_at, 0
+
+    def loss(self, model, batch):
+        self.calls += 1
+        if self.calls == self.kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().loss(model, batch)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("out")
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--ckpt-every", type=int, default=5)
+    parser.add_argument("--kill-at", type=int, default=0)
+    parser.add_argument("--dropout", type=float, default=0.1)
+    parser.add_argument("--weights-dir")
+    args = parser.parse_args()
+    task = KilledMidStep(args.kill_at, dropout=args.dropout) if args.kill_at else ToyRegression(dropout=args.dropout)
+    config = toy_config(steps=args.steps, ckpt_every=args.ckpt_every)
+    result = Trainer(task, config, args.out, progress=False).fit()
+    if args.weights_dir:
+        weights = {f"raw.{k}": v for k, v in result.model.state_dict().items()}
+        weights |= {f"ema.{k}": v for k, v in result.ema_model.state_dict().items()}
+        save_file(weights, str(Path(args.weights_dir) / f"rank{result.rank}.safetensors"))
+
+
+if __name__ == "__main__":
+    main()
