@@ -48,8 +48,26 @@ class Policy:
         self._text: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
 
     @classmethod
+    def from_state(
+        cls,
+        model_config: dict,
+        state_dict: dict[str, torch.Tensor],
+        device: str = "cpu",
+        text_encoder: SentenceEncoder | None = None,
+        source: str = "policy checkpoint",
+    ) -> Policy:
+        """A policy from a checkpoint's "model" config and weights (e.g. ``grmg.train.load_checkpoint``'s)."""
+        model = PolicyModel(PolicyConfig.from_json(model_config, source=source))
+        try:
+            model.load_state_dict(state_dict)
+        except RuntimeError as e:
+            raise ValueError(f"{source}: the weights do not fit its model config ({e})") from None
+        return cls(model, text_encoder, device)
+
+    @classmethod
     def load(cls, folder: str | Path, device: str = "cpu", text_encoder: SentenceEncoder | None = None) -> Policy:
-        """A checkpoint folder (config.json + model.safetensors, as the trainer writes them)."""
+        """A checkpoint folder (config.json + model.safetensors, as the trainer writes them). Read here
+        directly, so that inference does not depend on the training package."""
         folder = Path(folder)
         path = folder / "config.json"
         try:
@@ -58,12 +76,10 @@ class Policy:
             raise ValueError(f"{path}: not a readable checkpoint config ({e})") from e
         if saved.get("task") != TASK_NAME or not isinstance(saved.get("model"), dict):
             raise ValueError(f"{path}: not a policy checkpoint (task {saved.get('task')!r}, expected {TASK_NAME!r})")
-        model = PolicyModel(PolicyConfig.from_json(saved["model"], source=str(path)))
         weights = folder / "model.safetensors"
         if not weights.is_file():
             raise FileNotFoundError(f"{weights}: checkpoint weights missing")
-        model.load_state_dict(load_file(str(weights)))
-        return cls(model, text_encoder, device)
+        return cls.from_state(saved["model"], load_file(str(weights)), device, text_encoder, source=str(folder))
 
     def _text_input(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:
         if instruction not in self._text:

@@ -1,0 +1,99 @@
+"""`grmg train policy`: the GR-MG policy on the shared training loop (grmg/train/policy_task.py)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+_DESCRIPTION = """\
+Train the multi-modal goal-conditioned policy on the episodes of a recordings folder.
+
+  --stage pretrain   every episode with actions (full and no_text; no_text ones get the null text)
+  --stage finetune   only fully-annotated episodes; start it from a pretrained run with --init
+
+Each sample is a window of h steps (both cameras, the state, the next k actions) with a goal image
+that is a real frame 1-25 steps after the window. --fraction 0.1 keeps the first 10% of each task's
+fully-annotated episodes (the paper's data-scarcity setting). --no-text and --no-goal-image are the
+paper's ablations (goal image only; text only, GR-1-like).
+
+The run folder OUT gets log.jsonl and checkpoints/step_*/ (config.json, model.safetensors with the
+EMA weights, train_state/); --resume continues its newest checkpoint. The main settings of the shared
+loop are flags (--steps, --batch-size, --lr, --device, ...); their defaults depend on --config.
+Under torchrun the same command trains with DistributedDataParallel.
+"""
+
+
+# The shared loop's settings offered here (name, type, help); unset ones keep --config's default.
+_TRAIN_FLAGS = (
+    ("steps", int, "optimiser steps"),
+    ("batch_size", int, "global batch size (split across DDP ranks)"),
+    ("lr", float, "peak learning rate (AdamW, warmup then cosine)"),
+    ("warmup_steps", int, "linear warmup steps"),
+    ("seed", int, "seed of initialisation, data order and noise"),
+    ("device", str, "auto (cuda when present), cpu or cuda[:N]"),
+    ("num_workers", int, "DataLoader worker processes"),
+    ("precision", str, "fp32 or bf16 (autocast)"),
+    ("log_every", int, "steps between log lines"),
+    ("ckpt_every", int, "steps between checkpoints"),
+)
+
+
+def _names(text: str | None) -> tuple[str, ...] | None:
+    return tuple(p.strip().upper() for p in text.split(",") if p.strip()) if text else None
+
+
+def _cmd_train_policy(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from grmg.policy.config import get_config
+    from grmg.train import Trainer
+    from grmg.train.policy_task import TRAIN_DEFAULTS, PolicyTask
+
+    try:
+        model = get_config(args.config).with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
+        overrides = {name: getattr(args, name) for name, _, _ in _TRAIN_FLAGS if getattr(args, name) is not None}
+        train = dataclasses.replace(TRAIN_DEFAULTS[args.config], **overrides)
+        task = PolicyTask(
+            data=args.data,
+            config=model,
+            stage=args.stage,
+            fraction=args.fraction,
+            variants=_names(args.variants),
+            init=args.init,
+            cache_dir=args.cache or args.out / "frame_cache",
+        )
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"grmg train policy: {e}") from None
+    if not args.data.is_dir():
+        raise SystemExit(f"grmg train policy: --data {args.data} is not a folder")
+    try:
+        result = Trainer(task, train, args.out, progress=not args.quiet).fit(resume=args.resume)
+    except (FileExistsError, FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"grmg train policy: {e}") from None
+    if result.rank == 0:
+        print(f"trained the policy ({args.config}, {args.stage}) to step {result.step}; checkpoint {result.checkpoint}")
+    return 0
+
+
+def register(models: argparse._SubParsersAction) -> None:
+    p = models.add_parser(
+        "policy",
+        help="train the goal-conditioned policy (pretrain on all action data, finetune on labelled data)",
+        description=_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--data", required=True, type=Path, metavar="DIR", help="recordings folder")
+    p.add_argument("--out", required=True, type=Path, metavar="CKPT", help="run folder for the log and checkpoints")
+    p.add_argument("--stage", choices=["pretrain", "finetune"], default="pretrain", help="which data (above)")
+    p.add_argument("--init", type=Path, metavar="CKPT", help="start from this checkpoint's (or run's) weights")
+    p.add_argument("--config", choices=["tiny", "cpu", "gpu"], default="cpu", help="model size (default cpu)")
+    p.add_argument("--fraction", type=float, default=1.0, help="share of each task's full episodes (default 1)")
+    p.add_argument("--variants", metavar="A,B,C", help="scene variants to train on (default: all in the folder)")
+    p.add_argument("--no-text", action="store_true", help="ablation: goal image only, the text is never seen")
+    p.add_argument("--no-goal-image", action="store_true", help="ablation: text only (GR-1-like)")
+    p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default OUT/frame_cache)")
+    p.add_argument("--resume", action="store_true", help="continue the run folder's newest checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    for name, kind, what in _TRAIN_FLAGS:
+        p.add_argument("--" + name.replace("_", "-"), type=kind, help=f"{what} (default: per --config)")
+    p.set_defaults(func=_cmd_train_policy)

@@ -1,0 +1,115 @@
+"""Training the policy on the shared loop: its two data stages, the text input and the loss.
+
+Stages (DESIGN.md, "Partial annotation"; GR-MG trains the policy in two steps):
+
+- ``pretrain``: every episode with actions, ``full`` and ``no_text``; the empty instruction of a
+  ``no_text`` episode reaches the model as its learned null text token;
+- ``finetune``: only the fully-annotated episodes, usually from ``--init`` (a pretrained checkpoint).
+
+``fraction`` keeps the first share of each task's ``full`` episodes (the paper's 10% setting) and
+leaves ``no_text`` ones alone. The goal image of every window is a real frame 1-25 steps after it
+(``PolicyDataset``). Instructions are embedded in ``collate`` by the frozen MiniLM, whose cache
+makes that a lookup after each phrasing's first batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torch.utils.data import Dataset, default_collate
+
+from grmg.data import PolicyDataConfig, PolicyDataset, Selection
+from grmg.data.selection import WITH_ACTIONS
+from grmg.policy.config import PolicyConfig
+from grmg.policy.inference import TASK_NAME
+from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
+from grmg.policy.losses import policy_loss, training_forward
+from grmg.policy.model import PolicyModel
+from grmg.train.checkpoint import load_checkpoint
+from grmg.train.config import TrainConfig
+from grmg.train.task import TrainTask
+
+STAGE_ANNOTATIONS = {"pretrain": WITH_ACTIONS, "finetune": ("full",)}
+
+
+def data_config(config: PolicyConfig, seed: int = 0) -> PolicyDataConfig:
+    """The dataset shape a model config needs: one source for image size, h, k and the future offset."""
+    return PolicyDataConfig(
+        image_size=config.image_size,
+        history=config.history,
+        chunk=config.chunk,
+        future_offset=config.future_offset,
+        seed=seed,
+    )
+
+
+def stage_selection(stage: str, fraction: float = 1.0, variants: tuple[str, ...] | None = None) -> Selection:
+    if stage not in STAGE_ANNOTATIONS:
+        raise ValueError(f"unknown policy training stage {stage!r}; choose one of {sorted(STAGE_ANNOTATIONS)}")
+    return Selection(annotations=STAGE_ANNOTATIONS[stage], fraction=fraction, variants=variants)
+
+
+@dataclass
+class PolicyTask(TrainTask):
+    data: Path
+    config: PolicyConfig
+    stage: str = "pretrain"
+    fraction: float = 1.0
+    variants: tuple[str, ...] | None = None  # None: every variant in the folder
+    init: Path | None = None  # checkpoint (or run folder) whose weights start the run
+    cache_dir: Path | None = None  # decoded-frame cache; None decodes JPEGs on every read
+    text_encoder: SentenceEncoder | None = None  # None: the frozen MiniLM on the CPU
+
+    name = TASK_NAME
+
+    def __post_init__(self) -> None:
+        self.selection = stage_selection(self.stage, self.fraction, self.variants)
+
+    def model_config(self) -> dict[str, Any]:
+        return self.config.to_json()
+
+    def build_model(self) -> nn.Module:
+        model = PolicyModel(self.config)
+        if self.init is not None:
+            saved, weights = load_checkpoint(self.init)
+            if saved.get("task") != self.name:
+                raise ValueError(f"--init {self.init}: a {saved.get('task')!r} checkpoint, not a policy one")
+            try:
+                model.load_state_dict(weights)
+            except RuntimeError as e:
+                raise ValueError(f"--init {self.init}: its weights do not fit this model config ({e})") from None
+        return model
+
+    def dataset(self) -> Dataset:
+        ds = PolicyDataset.from_folder(self.data, self.selection, data_config(self.config), self.cache_dir)
+        for path, why in ds.skipped:
+            print(f"skipped {path}: {why}")
+        if len(ds) == 0:
+            annotations = ", ".join(self.selection.annotations)
+            raise ValueError(f"{self.data}: no episodes with annotation {annotations} for stage {self.stage!r}")
+        return ds
+
+    def collate(self, samples: list[Any]) -> dict[str, Any]:
+        batch = default_collate(samples)
+        if self.text_encoder is None:
+            self.text_encoder = default_encoder()
+        batch["text"], batch["has_text"] = embed_instructions(batch["instruction"], self.text_encoder)
+        return batch
+
+    def loss(self, model: nn.Module, batch: Mapping[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        total, terms = policy_loss(training_forward(model, batch), batch, self.config)  # type: ignore[arg-type]
+        return total, {k: v.detach() for k, v in terms.items()}
+
+
+# The loop's settings per model size: DESIGN.md's AdamW at lr 1e-3 with warmup, cosine and clipping
+# at 1.0. `cpu` is about an hour on two cores (~25 samples/s, benchmarks/policy_speed.py).
+TRAIN_DEFAULTS = {
+    "tiny": TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every=10, ckpt_every=100),
+    "cpu": TrainConfig(steps=2500, batch_size=32, lr=1e-3, warmup_steps=200, log_every=25, ckpt_every=250),
+    "gpu": TrainConfig(steps=50_000, batch_size=128, lr=1e-3, warmup_steps=2000, ckpt_every=2500, num_workers=8),
+}
