@@ -12,6 +12,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from grmg.jsonconfig import JsonConfig
+
 _POSITIVE = (
     "image_size",
     "history",
@@ -37,7 +39,7 @@ _POSITIVE = (
 
 
 @dataclass(frozen=True)
-class PolicyConfig:
+class PolicyConfig(JsonConfig):
     # Data shape (must match the dataset's PolicyDataConfig).
     image_size: int = 64
     history: int = 10  # h: steps of observation history
@@ -102,17 +104,6 @@ class PolicyConfig:
                 raise ValueError(f"PolicyConfig.{what}={dim} must be divisible by its head count {heads}")
         if self.shift_augment < 0 or self.future_offset < 0:
             raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
-
-    def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any], source: str = "policy config") -> PolicyConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown PolicyConfig field(s) {unknown}; known: {sorted(known)}")
-        return cls(**data)
 
     def with_(self, **changes: Any) -> PolicyConfig:
         return dataclasses.replace(self, **changes)

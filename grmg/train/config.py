@@ -9,9 +9,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import torch
+
+from grmg.jsonconfig import JsonConfig
 
 # Fields that only change how a run is observed or executed, not what it computes: a resumed run may
 # change them. Every other field must match the checkpoint, or the resumed run would silently be a
@@ -23,7 +24,7 @@ PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(JsonConfig):
     steps: int = 1000
     batch_size: int = 32
     lr: float = 1e-4
@@ -62,17 +63,6 @@ class TrainConfig:
         if self.precision not in PRECISIONS:
             raise ValueError(f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}")
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
-
-    def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any], source: str = "train config") -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown TrainConfig field(s) {unknown}; known: {sorted(known)}")
-        return cls(**data)
 
     def resolve_device(self, local_rank: int | None = None) -> torch.device:
         """The device this process trains on. Under DDP (local_rank given) a cuda run uses the rank's own

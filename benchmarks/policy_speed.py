@@ -1,0 +1,108 @@
+"""Policy speed per configuration: training samples/s through the real pipeline (generated MCAP
+episodes, frame cache, MiniLM text, the shared Trainer's step with clipping and EMA) and
+milliseconds per `Policy.act` call with a full history (T = h) and at a subtask's start (T = 1).
+
+    MUJOCO_GL=egl python benchmarks/policy_speed.py [--configs tiny,cpu,gpu] [--threads 2] [--json OUT]
+
+Training samples/s is the Trainer's own figure (log.jsonl, checkpoint time excluded) over the second
+half of the run, so the first steps' warm-up does not count. The gpu configuration runs here with a
+small batch and few steps: on a CPU it only shows that the code runs and roughly how heavy it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import torch
+
+from grmg.datagen import GenerateConfig, generate
+from grmg.policy import Policy, get_config
+from grmg.train import TrainConfig, Trainer
+from grmg.train.policy_task import TRAIN_DEFAULTS, PolicyTask
+
+# (batch size, steps) measured per configuration; gpu is cut down so that it fits a CPU run.
+RUNS = {"tiny": (8, 20), "cpu": (32, 8), "gpu": (4, 4)}
+
+
+def train_rate(name: str, data: Path, work: Path) -> float:
+    batch, steps = RUNS[name]
+    task = PolicyTask(data, get_config(name), cache_dir=work / "cache")
+    base = TRAIN_DEFAULTS[name]
+    config = TrainConfig(
+        **{
+            **base.to_json(),
+            "steps": steps,
+            "batch_size": batch,
+            "log_every": steps // 2,
+            "ckpt_every": steps,
+            "num_workers": 0,
+            "device": "cpu",
+        }
+    )
+    Trainer(task, config, work / name, progress=False).fit()
+    last = (work / name / "log.jsonl").read_text().splitlines()[-1]
+    return float(json.loads(last)["samples_per_s"])
+
+
+def act_ms(name: str, data: Path, calls: int) -> dict[str, float]:
+    cfg = get_config(name)
+    task = PolicyTask(data, cfg)
+    policy = Policy(task.build_model(), device="cpu")
+    sample = task.dataset()[0]
+    hwc = lambda x: np.ascontiguousarray(x.transpose(0, 2, 3, 1))  # noqa: E731
+    static, wrist, goal = hwc(sample["static"]), hwc(sample["wrist"]), hwc(sample["goal"][None])[0]
+    out = {}
+    for key, t in (("act_ms_full", cfg.history), ("act_ms_first", 1)):
+        args = (static[:t], wrist[:t], sample["states"][:t], "open the drawer", goal)
+        policy.act(*args)  # warm-up (and the instruction's embedding)
+        times = []
+        for _ in range(calls):
+            start = time.perf_counter()
+            policy.act(*args)
+            times.append(time.perf_counter() - start)
+        out[key] = 1000 * float(np.median(times))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--configs", default="tiny,cpu,gpu")
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch CPU threads")
+    parser.add_argument("--calls", type=int, default=20, help="act calls timed per history length")
+    parser.add_argument("--json", type=Path, help="also write the results here")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "recordings"
+        generate(GenerateConfig(out=data, episodes=6, image_size=128))
+        for name in args.configs.split(","):
+            params = sum(p.numel() for p in PolicyTask(data, get_config(name)).build_model().parameters())
+            row = {"config": name, "params_M": params / 1e6, "batch": RUNS[name][0], "threads": args.threads}
+            row["train_samples_per_s"] = train_rate(name, data, Path(tmp))
+            row.update(act_ms(name, data, args.calls if name != "gpu" else 5))
+            rows.append(row)
+            print(json.dumps(row))
+    print(
+        f"\n| config | params (M) | batch | train samples/s | act ms (T=h) | act ms (T=1) |  ({args.threads} threads)"
+    )
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['config']} | {r['params_M']:.2f} | {r['batch']} | {r['train_samples_per_s']:.1f} "
+            f"| {r['act_ms_full']:.1f} | {r['act_ms_first']:.1f} |"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
