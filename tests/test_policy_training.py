@@ -89,8 +89,8 @@ def test_tiny_model_overfits_a_handful_of_windows(recordings: Path, one_thread) 
         opt.step()
         history.append({"total": total.item(), **{k: v.item() for k, v in terms.items()}})
     first, last = history[0], history[-1]
-    assert last["total"] < first["total"] / 10
-    assert last["arm"] < first["arm"] / 5 and last["gripper"] < first["gripper"] / 5
+    assert last["total"] < first["total"] / 5
+    assert last["arm"] < first["arm"] / 20 and last["gripper"] < first["gripper"] / 5
     assert last["future_static"] < first["future_static"] / 2
 
 

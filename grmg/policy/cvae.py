@@ -42,6 +42,8 @@ class ActionCVAE(nn.Module):
         self.enc_pos = nn.Parameter(torch.randn(1, k + 2, d) * 0.02)
         self.encoder = Stack(config.cvae_layers, d, config.aux_heads, config.mlp_ratio, config.dropout)
         self.stats = nn.Linear(d, 2 * config.latent)
+        nn.init.zeros_(self.stats.weight)  # the posterior starts as the prior (KL = 0), so the first
+        nn.init.zeros_(self.stats.bias)  # steps' clipped gradients go to the actions, not to a KL spike
         self.z_in = nn.Linear(config.latent, d)
         self.queries = nn.Parameter(torch.randn(1, k, d) * 0.02)
         self.dec_pos = nn.Parameter(torch.randn(1, k + 2, d) * 0.02)
