@@ -160,3 +160,18 @@ def test_loss_terms_and_masking(model: PolicyModel) -> None:
     assert not torch.allclose(policy_loss(run(model, junk, train_inputs=True), junk, TINY)[0], total)
     with pytest.raises(ValueError, match="posterior"):
         policy_loss(run(model, batch), batch, TINY)
+
+
+@pytest.mark.parametrize("changes", [{}, {"use_text": False}, {"use_goal_image": False}])
+def test_every_trainable_parameter_gets_a_gradient(changes: dict) -> None:
+    """DDP's precondition (the trainer wraps models without find_unused_parameters), ablations included."""
+    torch.manual_seed(0)
+    model = PolicyModel(TINY.with_(**changes)).train()
+    batch = make_batch()
+    batch["has_text"] = torch.tensor([True, False, True])
+    policy_loss(run(model, batch, train_inputs=True), batch, TINY)[0].backward()
+    missing = [n for n, p in model.named_parameters() if p.requires_grad and p.grad is None]
+    assert not missing
+    frozen = {n for n, p in model.named_parameters() if not p.requires_grad}
+    expected = {"text_proj.weight", "text_proj.bias"} if "use_text" in changes else set()
+    assert frozen == (expected | ({"goal_emb"} if "use_goal_image" in changes else set()))

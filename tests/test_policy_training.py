@@ -4,6 +4,7 @@ loaded back from its checkpoint folder and run through the public `Policy.act`."
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -156,3 +157,13 @@ def test_no_text_policy_ignores_the_instruction(recordings: Path, tmp_path: Path
     b = policy.act(*obs, "turn on the light", goal)
     assert np.array_equal(a[0], b[0]) and a[1] == b[1]
     assert not np.array_equal(a[0], policy.act(*obs, "open the drawer", 255 - goal)[0])  # the goal does count
+
+
+def test_resume_repeats_the_interrupted_run(recordings: Path, tmp_path: Path, one_thread) -> None:
+    """The policy's randomness (cVAE noise, goal offsets) follows the trainer's seeding, so continuing
+    from the step-3 checkpoint reproduces step 6 exactly."""
+    final = _train(recordings, tmp_path / "run")
+    _, uninterrupted = load_checkpoint(final)
+    shutil.rmtree(final)  # as if the process died between the checkpoints at steps 3 and 6
+    _, resumed = load_checkpoint(_train(recordings, tmp_path / "run", "--resume"))
+    assert all(torch.equal(resumed[k], v) for k, v in uninterrupted.items())

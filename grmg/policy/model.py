@@ -59,6 +59,10 @@ class PolicyModel(nn.Module):
         self.progress_head = ProgressHead(d)
         self.future_head = FutureDecoder(config)
         self._masks: dict[tuple[int, str], torch.Tensor] = {}
+        # An ablated input's parameters stay in the state dict (a full checkpoint initialises an
+        # ablation and back) but are frozen: unused parameters that expect gradients break DDP.
+        self.text_proj.requires_grad_(config.use_text)
+        self.goal_emb.requires_grad_(config.use_goal_image)
 
     def mask(self, steps: int, device: torch.device) -> torch.Tensor:
         key = (steps, str(device))
