@@ -90,14 +90,22 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_workbench(args: argparse.Namespace) -> int:
-    print(
-        "The browser workbench (viser teleoperation, recording and labelling) is not built yet: it is\n"
-        "issue #4 and needs the episode store (#3). What exists today is the simulated benchmark.\n"
-        "Rendering the default scene headless instead, so you can see what the workbench will drive:"
-    )
-    args.variant, args.seed = args.variant or "A", 0
-    _cmd_render(args)
-    print("Try also: grmg tasks | grmg eval --agent expert --variant D --chains 20")
+    # The CLI entry point is the one place grmg reaches into the workbench package (never the library).
+    from grmg.sim.variants import get_variant
+    from workbench.app import Workbench
+    from workbench.config import WorkbenchConfig
+    from workbench.server import PortInUseError
+
+    try:
+        variant = get_variant(args.variant).name
+    except ValueError as e:
+        raise SystemExit(f"grmg workbench: {e}") from None
+    config = WorkbenchConfig(recordings=Path(args.recordings), host=args.host, port=args.port, variant=variant)
+    try:
+        bench = Workbench(config)
+    except PortInUseError as e:
+        raise SystemExit(f"grmg workbench: {e}") from None
+    bench.serve()
     return 0
 
 
@@ -108,10 +116,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("workbench", help="the browser workbench (not built yet: renders the scene instead)")
-    p.add_argument("--variant", default="A", help="scene variant A-D (default A)")
-    p.add_argument("--out", default="grmg-preview", help="folder for the rendered camera images")
-    p.add_argument("--size", type=int, default=256, help="image size in pixels")
+    p = sub.add_parser(
+        "workbench",
+        help="the browser workbench: teleoperate, record, label, browse and import episodes",
+        description="Start the workbench's web server and print its URL. In the browser: drag the gizmo to move "
+        "the arm, Record / Save / Discard episodes with or without an instruction, replay, relabel and delete "
+        "them, and upload text-labelled videos. Ctrl+C stops it (a running recording is saved, marked interrupted).",
+    )
+    p.add_argument(
+        "--recordings", default="recordings", help="episode folder to record into and browse (default recordings)"
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="port to listen on (default 8080)")
+    p.add_argument("--variant", default="A", help="scene variant A-D at start (default A; the app can change it)")
     p.set_defaults(func=_cmd_workbench)
 
     p = sub.add_parser("tasks", help="list the benchmark's tasks and their instructions")

@@ -54,7 +54,7 @@ def test_labels_match_task_phrasings_and_the_checkbox_wins():
 
 def _drive(session: Session, targets: list[tuple[np.ndarray, bool]]) -> None:
     for pos, open_ in targets:
-        session.set_target(pos, session.target_quat)
+        session.set_target(pos, session.target[1])
         session.set_gripper(open_)
         for _ in range(4):
             session.step()
@@ -62,7 +62,7 @@ def _drive(session: Session, targets: list[tuple[np.ndarray, bool]]) -> None:
 
 def test_recorded_teleop_replays_through_env_step(tmp_path):
     session = Session(WorkbenchConfig(recordings=tmp_path, seed=7))
-    home = session.target_pos.copy()
+    home = session.target[0].copy()
     _drive(session, [(home + [0.05, 0.05, -0.05], True)])  # move away from the reset state first
     start = session.env.get_state()
     session.start_recording(Label("", ""))

@@ -4,6 +4,10 @@ Nothing here knows about viser: the panels call these methods and subscribe to t
 logic is testable without a server. Every method takes the session's lock; the control loop holds
 it for one step (IK, physics, two camera renders, the frame written), so GUI callbacks from viser's
 thread pool never see a half-stepped simulator.
+
+The cameras render only inside :meth:`Session.step`, and a replaced simulator's renderer is closed
+there too: an EGL context belongs to the thread it was made current on, so everything that touches
+the renderer runs on the thread that steps (the control loop's, or a test's own).
 """
 
 from __future__ import annotations
@@ -11,8 +15,9 @@ from __future__ import annotations
 import secrets
 import threading
 import time
+import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -45,22 +50,25 @@ class Session:
         self.scene_listeners: list[Callable[[TabletopEnv], None]] = []  # after reset or variant change
         self.paused = False  # a replay is showing: the live scene holds still
         self.env = self._make_env(config.variant)
+        self._retired: list[TabletopEnv] = []  # replaced by a variant change; closed by the next step
         self.seed = 0
-        self.target_pos = np.zeros(3)
-        self.target_quat = np.array([1.0, 0.0, 0.0, 0.0])
+        # The teleop target is one tuple, replaced whole: the gizmo callback runs on viser's event
+        # loop and must not wait for a control step's lock; the step reads it once.
+        self.target: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
         self.gripper = 1.0
         self.obs = self._reset(config.seed)
 
     def _make_env(self, variant: str) -> TabletopEnv:
         cfg = self.config
-        return TabletopEnv(
-            EnvConfig(variant=get_variant(variant).name, image_size=cfg.image_size, control_hz=cfg.control_hz)
+        env_config = EnvConfig(
+            variant=get_variant(variant).name, image_size=cfg.image_size, control_hz=cfg.control_hz, render=False
         )
+        return TabletopEnv(env_config)
 
     def _reset(self, seed: int | None) -> Observation:
         self.seed = secrets.randbelow(1_000_000) if seed is None else seed
         obs = self.env.reset(self.seed)
-        self.target_pos, self.target_quat, self.gripper = obs.ee_pos.copy(), obs.ee_quat.copy(), 1.0
+        self.target, self.gripper = (obs.ee_pos.copy(), obs.ee_quat.copy()), 1.0
         return obs
 
     @property
@@ -82,18 +90,17 @@ class Session:
             if name == self.variant:
                 return
             self._refuse_while_recording("change the scene variant")
-            self.env.close()
+            self._retired.append(self.env)
             self.env = self._make_env(name)
             self.obs = self._reset(None)
             self._scene_changed()
 
     def set_target(self, pos: np.ndarray, quat: np.ndarray) -> None:
-        with self.lock:
-            self.target_pos, self.target_quat = np.asarray(pos, float).copy(), np.asarray(quat, float).copy()
+        """The absolute EE target (world frame; quaternion w x y z) the arm moves towards."""
+        self.target = (np.array(pos, dtype=float), np.array(quat, dtype=float))
 
     def set_gripper(self, open_: bool) -> None:
-        with self.lock:
-            self.gripper = 1.0 if open_ else 0.0
+        self.gripper = 1.0 if open_ else 0.0
 
     def _refuse_while_recording(self, what: str) -> None:
         if self.recorder.active:
@@ -125,20 +132,22 @@ class Session:
             if self.paused:
                 return None
             started = time.monotonic()
+            while self._retired:
+                self._retired.pop().close()
+            if not self.obs.images:  # nothing rendered since a reset
+                self.obs = replace(self.obs, images=self.env.render())
             pos, rot = self.env.ee_pose()
-            action = teleop_action(pos, rot, self.target_pos, self.target_quat, self.gripper)
+            target_pos, target_quat = self.target
+            action = teleop_action(pos, rot, target_pos, target_quat, self.gripper)
             if self.recorder.active:
                 self.recorder.add(self.obs, action)
-            self.obs = self.env.step(action)
+            obs = self.env.step(action)
+            self.obs = replace(obs, images=self.env.render())
             data = self.env.data
             event = StepEvent(self.obs, data.xpos.copy(), data.xquat.copy(), self.env.light_on, started)
             for listener in self.step_listeners:
                 listener(event)
             return event
-
-    def ee_target(self) -> tuple[np.ndarray, np.ndarray]:
-        with self.lock:
-            return self.target_pos.copy(), self.target_quat.copy()
 
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Achieved EE position and quaternion (w x y z)."""
@@ -147,8 +156,11 @@ class Session:
             return pos, mat_to_quat(rot)
 
     def close(self) -> None:
+        """Close the renderers: call it on the thread that stepped (the control loop does)."""
         with self.lock:
-            self.env.close()
+            for env in [*self._retired, self.env]:
+                env.close()
+            self._retired.clear()
 
 
 class ControlLoop:
@@ -161,6 +173,7 @@ class ControlLoop:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="workbench-control", daemon=True)
         self.step_seconds: list[float] = []  # wall time of recent steps (a bounded window)
+        self.failure_listeners: list[Callable[[BaseException], None]] = []
 
     def start(self) -> None:
         self._thread.start()
@@ -168,14 +181,21 @@ class ControlLoop:
     def _run(self) -> None:
         dt = 1.0 / self.session.config.control_hz
         due = time.monotonic()
-        while not self._stop.is_set():
-            t0 = time.monotonic()
-            self.session.step()
-            self.step_seconds = [*self.step_seconds[-199:], time.monotonic() - t0]
-            due += dt
-            if time.monotonic() > due + dt:  # fell more than a step behind: do not try to catch up
-                due = time.monotonic()
-            self._stop.wait(max(0.0, due - time.monotonic()))
+        try:
+            while not self._stop.is_set():
+                t0 = time.monotonic()
+                self.session.step()
+                self.step_seconds = [*self.step_seconds[-199:], time.monotonic() - t0]
+                due += dt
+                if time.monotonic() > due + dt:  # fell more than a step behind: do not try to catch up
+                    due = time.monotonic()
+                self._stop.wait(max(0.0, due - time.monotonic()))
+        except Exception as e:  # a broken simulator must not die silently behind a live page
+            traceback.print_exc()
+            for listener in self.failure_listeners:
+                listener(e)
+        finally:
+            self.session.close()  # the renderers were made on this thread
 
     def stop(self) -> None:
         self._stop.set()

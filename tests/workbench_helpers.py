@@ -1,0 +1,24 @@
+"""Shared by the workbench tests: a started workbench on a free port and waiting for a condition."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from workbench.app import Workbench
+from workbench.config import WorkbenchConfig
+
+
+def wait_for(condition: Callable[[], object], what: str, timeout_s: float = 20.0) -> None:
+    """Poll until ``condition()`` is true; fail naming ``what`` after ``timeout_s`` (a bound on
+    waiting for the server's threads, not a speed requirement)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def start_workbench(folder: Path, seed: int = 5) -> Workbench:
+    return Workbench(WorkbenchConfig(recordings=folder, port=0, seed=seed)).start()

@@ -1,0 +1,94 @@
+"""Record / Save / Discard, the elapsed-time and frame counter, and the label fields.
+
+The instruction field takes free text; the suggestions dropdown fills it with one of the task
+registry's phrasings; "No text label" overrides both. All three outcomes are normal (see
+:mod:`workbench.labels`). The label is read when Save is pressed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import viser
+
+from grmg.episodes.folder import validate_label
+from workbench.control import ControlArbiter
+from workbench.labels import Label, resolve_label, suggestions
+from workbench.recording import SavedEpisode
+from workbench.session import Session
+from workbench.status import StatusLine
+
+PICK = "(pick a suggestion)"
+
+
+def describe(saved: SavedEpisode) -> str:
+    meta = saved.meta
+    text = f"'{meta.instruction}'" if meta.instruction else "no text label"
+    outcome = "" if meta.success is None else (", success" if meta.success else ", task not achieved")
+    flag = " (interrupted: the controlling tab closed)" if meta.interrupted else ""
+    return f"Saved {meta.id}: {saved.frames} frames, {text}{f', task {meta.task}' if meta.task else ''}{outcome}{flag}."
+
+
+class RecordPanel:
+    def __init__(
+        self, server: viser.ViserServer, session: Session, arbiter: ControlArbiter, status: StatusLine
+    ) -> None:
+        self.session = session
+        self.status = status
+        self.saved_listeners: list[Callable[[SavedEpisode], None]] = []
+        gui = server.gui
+        self.record = gui.add_button("Record", color="red", icon=viser.Icon.PLAYER_RECORD)
+        self.save = gui.add_button("Save", color="green", icon=viser.Icon.DEVICE_FLOPPY, disabled=True)
+        self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH, disabled=True)
+        self.counter = gui.add_markdown("Not recording.")
+        self.instruction = gui.add_text("Instruction", initial_value="", hint="What the episode shows; may stay empty")
+        self.suggest = gui.add_dropdown("Suggestions", (PICK, *suggestions()), initial_value=PICK)
+        self.no_text = gui.add_checkbox("No text label", initial_value=False, hint="Save as a no_text episode")
+        arbiter.input(self.instruction)
+        arbiter.input(self.no_text)
+        arbiter.input(self.suggest, self._suggested)
+        self.record.on_click(arbiter.command(lambda _: self.start()))
+        self.save.on_click(arbiter.command(lambda _: self.finish(interrupted=False)))
+        self.discard.on_click(arbiter.command(lambda _: self.drop()))
+
+    def label(self) -> Label:
+        no_text = self.no_text.value
+        text = "" if no_text or not self.instruction.value.strip() else validate_label(self.instruction.value)
+        return resolve_label(text, no_text)
+
+    def _suggested(self, choice: str) -> None:
+        if choice != PICK:
+            self.instruction.value = choice
+            self.suggest.value = PICK
+
+    def start(self) -> None:
+        episode = self.session.start_recording(self.label())
+        self._show_recording(True)
+        self.status.say(f"Recording {episode} (variant {self.session.variant}, seed {self.session.seed}).")
+
+    def finish(self, interrupted: bool) -> None:
+        """Save the running recording; an invalid label raises before anything is closed."""
+        saved = self.session.save_recording(self.label(), interrupted=interrupted)
+        self._show_recording(False)
+        if saved is None:
+            self.status.say("Nothing recorded yet (no control step ran): nothing saved.")
+            return
+        self.status.say(describe(saved))
+        for listener in self.saved_listeners:
+            listener(saved)
+
+    def drop(self) -> None:
+        self.session.discard_recording()
+        self._show_recording(False)
+        self.status.say("Recording discarded.")
+
+    def tick(self) -> None:
+        """Refresh the counter (called after every control step while recording)."""
+        recorder = self.session.recorder
+        if recorder.active:
+            self.counter.content = f"**● REC** {recorder.elapsed_s:5.1f} s · {recorder.frames} frames"
+
+    def _show_recording(self, on: bool) -> None:
+        self.record.disabled = on
+        self.save.disabled = self.discard.disabled = not on
+        self.counter.content = "**● REC** 0.0 s · 0 frames" if on else "Not recording."

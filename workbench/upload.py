@@ -1,0 +1,60 @@
+"""Upload video: a text-labelled video from the user's disk becomes a ``no_action`` episode.
+
+The browser sends the file's bytes over the websocket; they are written to a temporary file with the
+upload's extension (the importer picks its reader by it) and handed to
+``grmg.episodes.video.import_video``, which crops and resizes the frames like our cameras. A video
+needs its instruction (an episode with neither actions nor text is useless), so it is asked for
+first; when it is one of a task's phrasings the episode also names the task.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import viser
+
+from grmg.episodes.video import import_video
+from workbench.browser import EpisodeBrowser
+from workbench.control import ControlArbiter
+from workbench.labels import match_task
+from workbench.status import StatusLine
+
+
+def safe_name(name: str) -> str:
+    """The upload's base name, reduced to characters that are safe in a file name."""
+    base = Path(name.replace("\\", "/")).name
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in base) or "upload"
+
+
+class UploadPanel:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        folder: Path,
+        image_size: int,
+        browser: EpisodeBrowser,
+        arbiter: ControlArbiter,
+        status: StatusLine,
+    ) -> None:
+        self.folder = folder
+        self.image_size = image_size
+        self.browser = browser
+        self.status = status
+        self.text = server.gui.add_text("Video instruction", initial_value="", hint="Required: what the video shows")
+        self.button = server.gui.add_upload_button("Upload video", icon=viser.Icon.UPLOAD, mime_type="video/*")
+        arbiter.input(self.text)
+        self.button.on_upload(arbiter.command(lambda _: self.import_upload(self.button.value)))
+
+    def import_upload(self, upload: viser.UploadedFile) -> Path:
+        text = self.text.value.strip()
+        if not text:
+            raise ValueError(f"type the video's instruction first, then upload {upload.name!r} again")
+        with tempfile.TemporaryDirectory(prefix="grmg-upload-") as tmp:
+            source = Path(tmp) / safe_name(upload.name)
+            source.write_bytes(upload.content)
+            path = import_video(source, text, self.folder, image_size=self.image_size, task=match_task(text))
+        episode_id = path.name.removesuffix(".mcap")
+        self.browser.refresh(select=None)
+        self.status.say(f"Imported {upload.name!r} as {episode_id} (no_action, '{text}').")
+        return path
