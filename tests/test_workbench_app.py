@@ -4,7 +4,12 @@ Every episode is read back from its MCAP file."""
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
+import subprocess
+import sys
+import urllib.request
 
 import cv2
 import numpy as np
@@ -139,13 +144,13 @@ def test_browse_replay_relabel_delete_restore(bench, tab):
     assert len(read_episode(path)) == len(ep)  # frames untouched by relabelling
 
     tab.click(bench.curation.delete)
-    wait_for(lambda: not path.exists(), "the delete")
-    assert (path.parent / "trash" / path.name).is_file()
+    wait_for(lambda: "Moved" in bench.status.text, "the delete")
+    assert not path.exists() and (path.parent / "trash" / path.name).is_file()
     assert not bench.player.active and not bench.session.paused  # back to the live scene
     assert bench.curation.trashed.value == ep.meta.id
     tab.click(bench.curation.restore)
-    wait_for(path.exists, "the restore")
-    assert ep.meta.id in bench.browser.entries
+    wait_for(lambda: "Restored" in bench.status.text, "the restore")
+    assert path.is_file() and ep.meta.id in bench.browser.entries
 
 
 def test_watchers_are_refused_and_a_closed_controller_leaves_an_interrupted_episode(bench, tab):
@@ -225,3 +230,25 @@ def test_a_port_in_use_is_refused_with_its_number(tmp_path):
             start_server("127.0.0.1", port)
         with pytest.raises(SystemExit, match=f"port {port} "):
             cli_main(["workbench", "--port", str(port), "--recordings", str(tmp_path)])
+
+
+def test_grmg_workbench_serves_the_page_and_stops_on_ctrl_c(tmp_path):
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
+    cmd = [sys.executable, "-m", "grmg.cli", "workbench", "--port", "0", "--recordings", str(tmp_path / "rec")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        lines: list[str] = []
+        while not any("open http://" in line for line in lines):
+            line = proc.stdout.readline()
+            assert line, f"grmg workbench exited early: {''.join(lines)}"
+            lines.append(line)
+        url = next(line for line in lines if "open http://" in line).split("open ")[1].split()[0]
+        with urllib.request.urlopen(url, timeout=30) as response:
+            assert response.status == 200 and b"<html" in response.read().lower()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+        assert proc.returncode == 0, out
+        assert (tmp_path / "rec").is_dir()
+    finally:
+        if proc.poll() is None:
+            proc.kill()

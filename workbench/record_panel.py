@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import viser
 
-from grmg.episodes.folder import validate_label
+from grmg.episodes.labels import validate_label
 from workbench.control import ControlArbiter
 from workbench.labels import Label, resolve_label, suggestions
 from workbench.recording import SavedEpisode

@@ -18,7 +18,8 @@ import mujoco
 import numpy as np
 
 from grmg.episodes import Episode, read_episode
-from grmg.sim.arm import ARM_JOINTS, FINGER_JOINTS
+from grmg.sim.arm import ARM_JOINTS
+from grmg.sim.gripper import FINGER_JOINTS
 from workbench.cameras import CameraPanel
 from workbench.scene_view import SceneMirror
 from workbench.session import Session
