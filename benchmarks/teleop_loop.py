@@ -35,18 +35,8 @@ import numpy as np
 from grmg.sim.env import EnvConfig, TabletopEnv
 from workbench.app import Workbench
 from workbench.config import WorkbenchConfig
+from workbench.headless import open_page
 from workbench.wsclient import ScriptedTab
-
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 def _wait(condition, timeout_s: float = 10.0) -> bool:
@@ -165,16 +155,7 @@ def run(trials: int, seconds: float, browser: bool) -> dict[str, dict[str, float
                 from playwright.sync_api import sync_playwright
 
                 with sync_playwright() as p:
-                    context = p.chromium.launch_persistent_context(
-                        str(Path(tmp) / "profile"),
-                        executable_path="/usr/bin/chromium",
-                        args=CHROMIUM_ARGS,
-                        headless=True,
-                        viewport={"width": 1400, "height": 900},
-                    )
-                    page = context.new_page()
-                    page.goto(bench.url)
-                    page.get_by_role("button", name="Record", exact=True).wait_for(timeout=60_000)
+                    context, page = open_page(p, bench.url, Path(tmp) / "profile")
                     page.wait_for_timeout(2000)
                     results["headless Chromium watching"] = measure(bench, tab, trials, seconds)
                     context.close()

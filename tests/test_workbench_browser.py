@@ -11,42 +11,20 @@ from playwright.sync_api import sync_playwright
 from workbench_helpers import start_workbench, wait_for
 
 from grmg.episodes import read_episode
+from workbench.headless import open_page
 
-CHROMIUM = Path("/usr/bin/chromium")
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 ARTIFACTS = Path(__file__).resolve().parents[1] / "test-artifacts"
 
 
 def test_record_and_save_from_headless_chromium(tmp_path):
-    assert CHROMIUM.is_file(), f"{CHROMIUM} is missing: apt-get install chromium (.ci/run does)"
     bench = start_workbench(tmp_path / "recordings")
     try:
         with sync_playwright() as p:
-            context = p.chromium.launch_persistent_context(
-                str(tmp_path / "profile"),  # a fresh profile every run
-                executable_path=str(CHROMIUM),
-                args=ARGS,
-                headless=True,
-                viewport={"width": 1400, "height": 900},
-            )
-            page = context.new_page()
-            page.goto(bench.url)
+            context, page = open_page(p, bench.url, tmp_path / "profile")
             wait_for(lambda: bench.arbiter.holder is not None, "the page to connect and get control", 60)
-            page.locator("canvas").first.wait_for(state="visible", timeout=60_000)
-            record = page.get_by_role("button", name="Record", exact=True)
-            record.wait_for(state="visible", timeout=60_000)
             wait_for(lambda: len(bench.mirror.push_times) > 0, "the scene to be pushed")
-            page.wait_for_timeout(1500)  # let WebGL draw the meshes it was sent
-            record.click()
+            page.wait_for_timeout(1000)  # let WebGL draw the meshes it was sent
+            page.get_by_role("button", name="Record", exact=True).click()
             wait_for(lambda: bench.session.recorder.frames >= 20, "two seconds of recording", 60)
             page.get_by_role("button", name="Save", exact=True).click()
             wait_for(lambda: list(bench.config.recordings.glob("*.mcap")), "the saved episode", 60)

@@ -25,6 +25,7 @@ from workbench.server import start_server
 from workbench.session import ControlLoop, Session, StepEvent
 from workbench.status import StatusLine
 from workbench.teleop import TeleopPanel
+from workbench.ui import Ui
 from workbench.upload import UploadPanel
 
 # Where a new tab's camera starts: in front of the table, looking back at the arm.
@@ -54,24 +55,23 @@ class Workbench:
         self._stopped = threading.Event()
 
     def _build_panels(self) -> None:
-        server, session, status_folder = self.server, self.session, self.server.gui.add_folder("Control")
-        self.arbiter = ControlArbiter(server, status_folder)
-        with status_folder:
+        server, session, control = self.server, self.session, self.server.gui.add_folder("Control")
+        self.arbiter = ControlArbiter(server, control)
+        with control:
             self.status = StatusLine(server)
+        ui = Ui(server, self.arbiter, self.status, self.config.recordings)
         with server.gui.add_folder("Cameras"):
             self.cameras = CameraPanel(server, self.config.image_size)
         with server.gui.add_folder("Teleop"):
-            self.teleop = TeleopPanel(server, session, self.arbiter)
+            self.teleop = TeleopPanel(ui, session)
         with server.gui.add_folder("Record"):
-            self.record = RecordPanel(server, session, self.arbiter, self.status)
+            self.record = RecordPanel(ui, session)
         self.player = ReplayPlayer(session, self.mirror, self.cameras)
         with server.gui.add_folder("Episodes", expand_by_default=False):
-            self.browser = EpisodeBrowser(server, self.config.recordings, self.player, self.arbiter, self.status)
-            self.curation = CurationPanel(server, self.config.recordings, self.browser, self.arbiter, self.status)
+            self.browser = EpisodeBrowser(ui, self.player)
+            self.curation = CurationPanel(ui, self.browser)
         with server.gui.add_folder("Upload video", expand_by_default=False):
-            self.upload = UploadPanel(
-                server, self.config.recordings, self.config.image_size, self.browser, self.arbiter, self.status
-            )
+            self.upload = UploadPanel(ui, self.config.image_size, self.browser)
         self.record.saved_listeners.append(lambda saved: self.browser.refresh())
         self.browser.selection_listeners.append(self._selection_changed)
 

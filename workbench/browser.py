@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from pathlib import Path
 
 import viser
 
 from grmg.episodes.folder import EpisodeEntry, list_episodes
-from workbench.control import ControlArbiter
 from workbench.replay import ReplayPlayer
-from workbench.status import StatusLine
+from workbench.ui import Ui
 
 LIVE = "(live scene)"
 TABLE_ROWS = 25
@@ -75,24 +73,16 @@ def details(entry: EpisodeEntry) -> str:
 
 
 class EpisodeBrowser:
-    def __init__(
-        self,
-        server: viser.ViserServer,
-        folder: Path,
-        player: ReplayPlayer,
-        arbiter: ControlArbiter,
-        status: StatusLine,
-    ) -> None:
-        self.folder = folder
+    def __init__(self, ui: Ui, player: ReplayPlayer) -> None:
+        self.folder = ui.folder
         self.player = player
-        self.status = status
         self.entries: dict[str, EpisodeEntry] = {}
         self.selected: EpisodeEntry | None = None
         self.selection_listeners: list[Callable[[EpisodeEntry | None], None]] = []
         self._lock = threading.RLock()
         self._ids_of_options: dict[str, str] = {}
         self._quiet = False
-        gui = server.gui
+        gui, arbiter = ui.server.gui, ui.arbiter
         self.list = gui.add_markdown("")
         self.refresh_button = gui.add_button("Refresh", icon=viser.Icon.REFRESH)
         self.choice = gui.add_dropdown("Episode", (LIVE,), initial_value=LIVE)

@@ -4,31 +4,21 @@ nothing is lost; relabels rewrite the file atomically (``relabel``)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import viser
 
 from grmg.episodes.folder import EpisodeEntry, list_trash, relabel, restore, trash
 from workbench.browser import EpisodeBrowser
-from workbench.control import ControlArbiter
-from workbench.status import StatusLine
+from workbench.ui import Ui
 
 NOTHING = "(trash is empty)"
 
 
 class CurationPanel:
-    def __init__(
-        self,
-        server: viser.ViserServer,
-        folder: Path,
-        browser: EpisodeBrowser,
-        arbiter: ControlArbiter,
-        status: StatusLine,
-    ) -> None:
-        self.folder = folder
+    def __init__(self, ui: Ui, browser: EpisodeBrowser) -> None:
+        self.folder = ui.folder
         self.browser = browser
-        self.status = status
-        gui = server.gui
+        self.status = ui.status
+        gui, arbiter = ui.server.gui, ui.arbiter
         self.new_label = gui.add_text("New label", initial_value="", hint="Instruction for the selected episode")
         self.relabel = gui.add_button("Relabel", icon=viser.Icon.TAG)
         self.clear = gui.add_button("Clear label", icon=viser.Icon.TAG_OFF)

@@ -12,11 +12,10 @@ from collections.abc import Callable
 import viser
 
 from grmg.episodes.labels import validate_label
-from workbench.control import ControlArbiter
 from workbench.labels import Label, resolve_label, suggestions
 from workbench.recording import SavedEpisode
 from workbench.session import Session
-from workbench.status import StatusLine
+from workbench.ui import Ui
 
 PICK = "(pick a suggestion)"
 
@@ -30,13 +29,11 @@ def describe(saved: SavedEpisode) -> str:
 
 
 class RecordPanel:
-    def __init__(
-        self, server: viser.ViserServer, session: Session, arbiter: ControlArbiter, status: StatusLine
-    ) -> None:
+    def __init__(self, ui: Ui, session: Session) -> None:
         self.session = session
-        self.status = status
+        self.status = ui.status
         self.saved_listeners: list[Callable[[SavedEpisode], None]] = []
-        gui = server.gui
+        gui, arbiter = ui.server.gui, ui.arbiter
         self.record = gui.add_button("Record", color="red", icon=viser.Icon.PLAYER_RECORD)
         self.save = gui.add_button("Save", color="green", icon=viser.Icon.DEVICE_FLOPPY, disabled=True)
         self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH, disabled=True)

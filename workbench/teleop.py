@@ -11,17 +11,17 @@ from __future__ import annotations
 import viser
 
 from grmg.sim.variants import VARIANTS
-from workbench.control import ControlArbiter
 from workbench.session import Session
+from workbench.ui import Ui
 
 GIZMO = "/teleop/target"
 
 
 class TeleopPanel:
-    def __init__(self, server: viser.ViserServer, session: Session, arbiter: ControlArbiter) -> None:
-        self.server = server
+    def __init__(self, ui: Ui, session: Session) -> None:
+        self.server = server = ui.server
         self.session = session
-        self.arbiter = arbiter
+        self.arbiter = arbiter = ui.arbiter
         self.gizmo: viser.TransformControlsHandle | None = None
         self.gripper = server.gui.add_button("Close gripper", icon=viser.Icon.HAND_STOP)
         self.gripper.on_click(arbiter.command(lambda _: self._toggle_gripper()))

@@ -16,9 +16,8 @@ import viser
 
 from grmg.episodes.video import import_video
 from workbench.browser import EpisodeBrowser
-from workbench.control import ControlArbiter
 from workbench.labels import match_task
-from workbench.status import StatusLine
+from workbench.ui import Ui
 
 
 def safe_name(name: str) -> str:
@@ -28,19 +27,12 @@ def safe_name(name: str) -> str:
 
 
 class UploadPanel:
-    def __init__(
-        self,
-        server: viser.ViserServer,
-        folder: Path,
-        image_size: int,
-        browser: EpisodeBrowser,
-        arbiter: ControlArbiter,
-        status: StatusLine,
-    ) -> None:
-        self.folder = folder
+    def __init__(self, ui: Ui, image_size: int, browser: EpisodeBrowser) -> None:
+        self.folder = ui.folder
         self.image_size = image_size
         self.browser = browser
-        self.status = status
+        self.status = ui.status
+        arbiter, server = ui.arbiter, ui.server
         self.text = server.gui.add_text("Video instruction", initial_value="", hint="Required: what the video shows")
         self.button = server.gui.add_upload_button("Upload video", icon=viser.Icon.UPLOAD, mime_type="video/*")
         arbiter.input(self.text)
