@@ -11,7 +11,7 @@ pushed while the scene holds still.
 
 Bodies are drawn in world coordinates (mjviser's camera tracking is off) so the gizmo's pose, the
 simulator's and the view's agree. Geometry colours are baked into the meshes, so when the lamp
-switches the visual handles are rebuilt (rare, ~0.1 s).
+switches the visual handles are rebuilt (rare; ~0.13 s, on the mirror's thread).
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ class SceneMirror:
         self._to: tuple[np.ndarray, np.ndarray] | None = None
         self._t0 = 0.0
         self._light_on: bool | None = None
+        self._rebuild = False  # the lamp switched: its colour is baked into the meshes
         self.push_times: deque[float] = deque(maxlen=2000)  # monotonic time of each push, for measuring
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="workbench-scene", daemon=True)
@@ -90,9 +91,9 @@ class SceneMirror:
     def on_step(self, xpos: np.ndarray, xquat: np.ndarray, light_on: bool, started: float) -> None:
         """A control step began at ``started`` and ends in these poses: glide there over one step."""
         with self._lock:
-            if light_on != self._light_on and self.scene is not None:
+            if light_on != self._light_on:
                 self._light_on = light_on
-                self.scene.rebuild_visual_handles()
+                self._rebuild = True  # done by the mirror's thread: ~0.13 s a control step need not wait
             self._from = self._shown or (xpos, xquat)
             self._to = (xpos, xquat)
             self._t0 = started
@@ -105,6 +106,10 @@ class SceneMirror:
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
+            scene = self.scene
+            if self._rebuild and scene is not None:
+                self._rebuild = False
+                scene.rebuild_visual_handles()  # outside our lock (mjviser locks its handles itself)
             with self._lock:
                 if self._to is None or self._from is None:
                     continue
