@@ -12,9 +12,9 @@ What is measured, in the real workbench (viser server, MuJoCo, mink; nothing stu
   between control steps; the issue asks >= 30 Hz while the arm moves), while a scripted tab drags
   the gizmo around a circle.
 - *latency*: a scripted tab (viser's websocket protocol, like the browser) moves the gizmo 5 cm;
-  measured from sending the message until (a) the server holds the new target, (b) the pushed 3D
-  view shows the hand 5 mm on its way, (c) the simulated EE is within 1 cm of the target. (b)
-  includes the wait for the next 10 Hz control tick, 0-100 ms, by design. The browser, when
+  measured from sending the message until (a) the server holds the new target, (b) the next control
+  step begins (the 10 Hz tick: 0-100 ms later by design), (c) the pushed 3D view shows the hand
+  5 mm on its way, (d) the simulated EE is within 1 cm of the target. The browser, when
   connected, only watches (drawing in software WebGL): it adds the cost of serving a second client.
 """
 
@@ -40,11 +40,11 @@ from workbench.wsclient import ScriptedTab
 
 
 def _wait(condition, timeout_s: float = 10.0) -> bool:
-    deadline = time.perf_counter() + timeout_s
+    deadline = time.monotonic() + timeout_s  # the clock of StepEvent.started
     while not condition():
-        if time.perf_counter() > deadline:
+        if time.monotonic() > deadline:
             return False
-        time.sleep(0.0005)
+        time.sleep(0.002)  # polling more often steals the GIL from the loop being measured
     return True
 
 
@@ -109,25 +109,31 @@ def latency(bench: Workbench, tab: ScriptedTab, trials: int) -> dict[str, list[f
     gizmo = bench.teleop.gizmo
     hand = bench.session.env.model.body("hand").id
     rng = np.random.default_rng(0)
-    out: dict[str, list[float]] = {"server has target": [], "3D view moved 5 mm": [], "EE within 1 cm": []}
+    step_starts: list[float] = []
+    bench.session.step_listeners.append(lambda event: step_starts.append(event.started))
+    names = ("server has target", "next control step began", "3D view moved 5 mm", "EE within 1 cm")
+    out: dict[str, list[float]] = {name: [] for name in names}
     for k in range(trials):
         pos, quat = bench.session.ee_pose()
-        offset = np.array([0.05, 0.0, 0.0]) * (1 if k % 2 == 0 else -1)
-        target = pos + offset
+        target = pos + np.array([0.05, 0.0, 0.0]) * (1 if k % 2 == 0 else -1)
         _wait(lambda: bench.mirror.pushed_position(hand) is not None)
         shown = bench.mirror.pushed_position(hand)
         time.sleep(rng.uniform(0.0, 0.1))  # a random phase against the 10 Hz control tick
-        t0 = time.perf_counter()
+        t0 = time.monotonic()
         tab.drag(gizmo, target, quat)
         marks = [
-            ("server has target", lambda t=target: np.allclose(bench.session.target[0], t)),
-            ("3D view moved 5 mm", lambda s=shown: np.linalg.norm(bench.mirror.pushed_position(hand) - s) > 0.005),
-            ("EE within 1 cm", lambda t=target: np.linalg.norm(bench.session.ee_pose()[0] - t) < 0.01),
+            lambda t=target: np.allclose(bench.session.target[0], t),
+            lambda t0=t0: any(s > t0 for s in step_starts[-3:]),
+            lambda s=shown: np.linalg.norm(bench.mirror.pushed_position(hand) - s) > 0.005,
+            lambda t=target: np.linalg.norm(bench.session.ee_pose()[0] - t) < 0.01,
         ]
-        for name, reached in marks:
+        for name, reached in zip(names, marks, strict=True):
             if _wait(reached, timeout_s=5.0):
-                out[name].append((time.perf_counter() - t0) * 1e3)
+                out[name].append((time.monotonic() - t0) * 1e3)
+        # The step is seen when it ends; its start time is in the event.
+        out["next control step began"][-1] = (min(s for s in step_starts if s > t0) - t0) * 1e3
         time.sleep(0.6)  # let the arm settle
+    bench.session.step_listeners.pop()
     return out
 
 

@@ -100,13 +100,15 @@ def test_trash_and_restore(capsys, folder):
 def test_import_video(capsys, tmp_path):
     clip = write_video(tmp_path / "clip.avi", "MJPG", n=5)
     out_dir = tmp_path / "rec"
-    code, out, _ = run(capsys, "data", "import-video", str(clip), "--text", "wave", "--out", str(out_dir),
-                       "--size", "48", "--quiet")
+    code, out, _ = run(
+        capsys, "data", "import-video", str(clip), "--text", "wave", "--out", str(out_dir), "--size", "48", "--quiet"
+    )
     assert code == 0 and out.startswith("wrote ")
     ep = read_episode(out.split()[-1])
     assert ep.meta.annotation == "no_action" and ep.images["static"].shape == (5, 48, 48, 3)
     message = user_error(capsys, "data", "import-video", str(tmp_path / "nope.mp4"), "--text", "x", "--out", "o")
     assert "nope.mp4" in message
     (tmp_path / "bad.webm").write_bytes(b"\x1a\x45\xdf\xa3 not really webm")
-    assert "bad.webm" in user_error(capsys, "data", "import-video", str(tmp_path / "bad.webm"), "--text", "x",
-                                    "--out", str(out_dir))
+    assert "bad.webm" in user_error(
+        capsys, "data", "import-video", str(tmp_path / "bad.webm"), "--text", "x", "--out", str(out_dir)
+    )

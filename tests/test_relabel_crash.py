@@ -40,8 +40,13 @@ def big_episode(folder: Path, frames: int = 240) -> Path:
     """Noise images barely compress, so the file is several MB and a copy takes a while to write."""
     rng = np.random.default_rng(0)
     meta = EpisodeMeta(
-        id="big", annotation="full", instruction="open the drawer", task="open_drawer", embodiment="arm",
-        source="teleop", control_hz=10.0,
+        id="big",
+        annotation="full",
+        instruction="open the drawer",
+        task="open_drawer",
+        embodiment="arm",
+        source="teleop",
+        control_hz=10.0,
     )
     with EpisodeWriter(folder, meta) as w:
         for i in range(frames):

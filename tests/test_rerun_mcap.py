@@ -45,8 +45,10 @@ def rerun_episode_record(path) -> dict[str, str]:
 def rerun_images(path, camera: str) -> tuple[np.ndarray, list[int]]:
     cols = rerun_columns(path, f"/camera/{camera}")
     assert {m for (m,) in cols["EncodedImage:media_type"]} == {"image/jpeg"}
-    images = [cv2.cvtColor(cv2.imdecode(np.frombuffer(bytes(b), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-              for (b,) in cols["EncodedImage:blob"]]
+    images = [
+        cv2.cvtColor(cv2.imdecode(np.frombuffer(bytes(b), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        for (b,) in cols["EncodedImage:blob"]
+    ]
     return np.stack(images), cols["message_log_time"]
 
 

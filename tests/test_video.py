@@ -43,7 +43,12 @@ def test_video_becomes_a_no_action_episode(tmp_path, name, codec):
     ep = read_episode(path)
     m = ep.meta
     assert (m.annotation, m.embodiment, m.source, m.instruction, m.task, m.variant) == (
-        "no_action", "video", "import", "wipe the table", "wipe", "B",
+        "no_action",
+        "video",
+        "import",
+        "wipe the table",
+        "wipe",
+        "B",
     )
     assert m.control_hz == 15.0 and m.success is None and ep.actions is None and ep.states is None
     assert len(ep) == 9 and ep.images["static"].shape == (9, 32, 32, 3)

@@ -162,8 +162,15 @@ def test_watchers_are_refused_and_a_closed_controller_leaves_an_interrupted_epis
     watcher.set_value(bench.record.instruction, "hijack")
     target_before = bench.session.target[0].copy()
     gizmo = bench.teleop.gizmo
+
+    def gizmo_moves() -> int:
+        return sum(m["type"] == "SetPositionMessage" and m["name"] == gizmo.name for m in list(watcher.messages))
+
+    seen = gizmo_moves()
     watcher.drag(gizmo, target_before + [0.1, 0, 0], gizmo.wxyz)
-    wait_for(lambda: watcher.gui_value(bench.record.instruction, "value") == "", "the watcher's edit to be undone")
+    wait_for(lambda: gizmo_moves() > seen, "the server to put the watcher's gizmo back")
+    # The watcher is not echoed its own edit; the update it gets is the server putting the value back.
+    wait_for(lambda: {"value": ""} in watcher.gui_updates(bench.record.instruction), "the watcher's edit undone")
     wait_for(lambda: np.allclose(gizmo.position, target_before), "the watcher's drag to be undone")
     assert not bench.session.recorder.active and bench.record.instruction.value == ""
     np.testing.assert_array_equal(bench.session.target[0], target_before)
@@ -183,6 +190,17 @@ def test_watchers_are_refused_and_a_closed_controller_leaves_an_interrupted_epis
     wait_for(lambda: "interrupted" in str(late.gui_value(bench.status.handle, "_markdown")), "the status line")
     assert meta.id[:15] in late.gui_value(bench.browser.list, "_markdown")
     late.close()
+
+
+def test_stopping_the_server_mid_recording_saves_an_interrupted_episode(bench, tab):
+    tab.set_value(bench.record.instruction, "turn on the light")
+    wait_for(lambda: bench.record.instruction.value == "turn on the light", "the typed instruction")
+    _record(tab, bench, frames=5)
+    bench.stop()
+    (path,) = _episodes(bench)
+    meta = read_meta(path)
+    assert meta.interrupted and meta.instruction == "turn on the light" and meta.task == "turn_on_light"
+    assert not list(bench.config.recordings.glob("*.partial"))
 
 
 def test_variant_reset_and_gripper(bench, tab):

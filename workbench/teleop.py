@@ -8,6 +8,8 @@ drag is undone by putting the gizmo back on the target for every tab.
 
 from __future__ import annotations
 
+import asyncio
+
 import viser
 
 from grmg.sim.variants import VARIANTS
@@ -56,8 +58,13 @@ class TeleopPanel:
         if self.arbiter.allows(event):
             self.session.set_target(gizmo.position, gizmo.wxyz)
         else:
-            pos, quat = self.session.target
-            gizmo.position, gizmo.wxyz = tuple(pos), tuple(quat)
+            # After this callback viser forwards the watcher's pose to the other tabs, and that message
+            # would replace a reset queued now; so put the gizmo back right after, for every tab.
+            asyncio.get_running_loop().call_soon(self._put_back, gizmo)
+
+    def _put_back(self, gizmo: viser.TransformControlsHandle) -> None:
+        pos, quat = self.session.target
+        gizmo.position, gizmo.wxyz = tuple(pos), tuple(quat)
 
     def _toggle_gripper(self) -> None:
         self.session.set_gripper(self.session.gripper < 0.5)

@@ -85,6 +85,11 @@ class ScriptedTab:
         except ConnectionClosed:
             pass
 
+    def gui_updates(self, handle: Any) -> list[dict[str, Any]]:
+        """Every property update of a GUI element this tab was sent, oldest first."""
+        uuid = uuid_of(handle)
+        return [m["updates"] for m in list(self.messages) if m["type"] == "GuiUpdateMessage" and m["uuid"] == uuid]
+
     def gui_value(self, handle: Any, prop: str) -> Any:
         """The last value of a GUI element's property this tab was sent (None if never)."""
         uuid = uuid_of(handle)
