@@ -103,7 +103,7 @@ def _cmd_workbench(args: argparse.Namespace) -> int:
     config = WorkbenchConfig(recordings=Path(args.recordings), host=args.host, port=args.port, variant=variant)
     try:
         bench = Workbench(config)
-    except PortInUseError as e:
+    except (PortInUseError, OSError) as e:  # a taken port; a recordings folder that cannot be made
         raise SystemExit(f"grmg workbench: {e}") from None
     bench.serve()
     return 0

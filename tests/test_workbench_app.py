@@ -64,6 +64,10 @@ def _episodes(bench) -> list:
     return sorted(bench.config.recordings.glob("*.mcap"))
 
 
+def _notes(tab: ScriptedTab) -> list[dict]:
+    return [m for m in list(tab.messages) if m["type"] == "NotificationShowMessage"]
+
+
 def _saved(tab: ScriptedTab, bench) -> None:
     """Press Save and wait until the episode is on disk and listed by the browser."""
     tab.click(bench.record.save)
@@ -116,6 +120,10 @@ def test_browse_replay_relabel_delete_restore(bench, tab):
     tab.set_value(bench.browser.choice, option_label(entry))
     wait_for(lambda: bench.player.active and not bench.teleop.gizmo.visible, "the replay to load")
     assert bench.session.paused
+    seed = bench.session.seed
+    tab.click(bench.teleop.reset)  # refused while a replay shows
+    wait_for(lambda: any("replaying" in m["props"]["body"] for m in _notes(tab)), "the refusal")
+    assert bench.session.seed == seed
     hand = bench.session.env.model.body("hand").id
     last = len(ep) - 1
     seen = {}
@@ -239,7 +247,11 @@ def test_upload_video_becomes_a_no_action_episode(bench, tab, tmp_path):
     assert len(ep) == 12 and ep.actions is None and ep.images["static"].shape[1:] == (128, 128, 3)
 
 
-def test_a_port_in_use_is_refused_with_its_number(tmp_path):
+def test_startup_errors_name_the_port_or_the_folder(tmp_path):
+    not_a_folder = tmp_path / "recordings"
+    not_a_folder.write_text("oops")
+    with pytest.raises(SystemExit, match=f"recordings folder {not_a_folder} is a file"):
+        cli_main(["workbench", "--port", "0", "--recordings", str(not_a_folder)])
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         sock.listen()

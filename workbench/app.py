@@ -36,6 +36,8 @@ VIEW_LOOK_AT = np.array([0.45, 0.0, 0.12])
 class Workbench:
     def __init__(self, config: WorkbenchConfig) -> None:
         self.config = config
+        if config.recordings.exists() and not config.recordings.is_dir():
+            raise NotADirectoryError(f"the recordings folder {config.recordings} is a file, not a folder")
         config.recordings.mkdir(parents=True, exist_ok=True)
         self.session = Session(config)
         self.server = start_server(config.host, config.port)

@@ -77,9 +77,9 @@ class Session:
 
     # ------------------------------------------------------------------ operator commands
     def reset(self, seed: int | None = None) -> None:
-        """A new random start (or the given seed); refused while recording."""
+        """A new random start (or the given seed); refused while recording or replaying."""
         with self.lock:
-            self._refuse_while_recording("reset the scene")
+            self._refuse_while_busy("reset the scene")
             self.obs = self._reset(seed)
             self._scene_changed()
 
@@ -89,7 +89,7 @@ class Session:
             name = get_variant(variant).name
             if name == self.variant:
                 return
-            self._refuse_while_recording("change the scene variant")
+            self._refuse_while_busy("change the scene variant")
             self._retired.append(self.env)
             self.env = self._make_env(name)
             self.obs = self._reset(None)
@@ -102,9 +102,11 @@ class Session:
     def set_gripper(self, open_: bool) -> None:
         self.gripper = 1.0 if open_ else 0.0
 
-    def _refuse_while_recording(self, what: str) -> None:
+    def _refuse_while_busy(self, what: str) -> None:
         if self.recorder.active:
             raise RuntimeError(f"cannot {what} while recording: save or discard the episode first")
+        if self.paused:
+            raise RuntimeError(f"cannot {what} while replaying an episode: go back to live first")
 
     def _scene_changed(self) -> None:
         for listener in self.scene_listeners:
