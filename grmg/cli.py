@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from grmg.commands import data, train
+from grmg.commands import data, evaluate, train
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
 
@@ -26,46 +26,6 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
     print(f"{len(TASKS)} tasks (name: training instructions)")
     for t in TASKS.values():
         print(f"  {t.name:30s} {' | '.join(t.instructions)}")
-    return 0
-
-
-def _make_agent_factory(name: str):
-    if name == "expert":
-        from grmg.sim.expert import ExpertAgent
-
-        return ExpertAgent
-    if name == "random":
-        from grmg.rollout.agents import RandomAgent
-
-        return RandomAgent
-    raise SystemExit(f"grmg eval: unknown agent {name!r} (choose expert or random)")
-
-
-def _cmd_eval(args: argparse.Namespace) -> int:
-    from grmg.rollout.chains import evaluate
-    from grmg.sim.variants import get_variant
-
-    try:
-        get_variant(args.variant)
-    except ValueError as e:
-        raise SystemExit(f"grmg eval: {e}") from None
-    if args.chains < 1:
-        raise SystemExit(f"grmg eval: --chains must be at least 1, got {args.chains}")
-    report = evaluate(
-        _make_agent_factory(args.agent),
-        variant=args.variant.upper(),
-        chains=args.chains,
-        seed=args.seed,
-        max_steps=args.max_steps,
-        progress=not args.quiet,
-    )
-    data = report.to_json()
-    if args.out:
-        Path(args.out).write_text(json.dumps(data, indent=1))
-    if args.json:
-        print(json.dumps({k: v for k, v in data.items() if k != "results"}, indent=1))
-    else:
-        print(report.table())
     return 0
 
 
@@ -118,22 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=_cmd_tasks)
 
-    p = sub.add_parser(
-        "eval",
-        help="CALVIN-style chain evaluation of an agent",
-        description="Run an agent through chains of 5 feasible tasks (each given only after the previous "
-        "succeeded) and report the success rate of 1..5 tasks in a row and the average length.",
-    )
-    p.add_argument("--agent", default="expert", choices=["expert", "random"], help="which agent to evaluate")
-    p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
-    p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")
-    p.add_argument("--max-steps", type=int, default=150, help="control steps allowed per subtask (default 150 = 15 s)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
-    p.add_argument("--out", help="also write the full report with every chain to this JSON file")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_eval)
-
+    evaluate.register(sub)
     data.register(sub)
     train.register(sub)
 

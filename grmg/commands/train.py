@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from grmg.commands import train_goalgen
+
 
 def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     """Add the `train` group to the top-level parser and return its sub-parsers for the models."""
@@ -13,4 +15,6 @@ def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
         description="Train a GR-MG module. Checkpoints are folders (config.json, model.safetensors, train_state/); "
         "--resume continues an interrupted run exactly where its last checkpoint left off.",
     )
-    return p.add_subparsers(dest="train_command", metavar="MODEL", required=True)
+    models = p.add_subparsers(dest="train_command", metavar="MODEL", required=True)
+    train_goalgen.register(models)
+    return models

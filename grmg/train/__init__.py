@@ -4,13 +4,31 @@ A model plugs in as a `TrainTask` (model config, model, dataset, loss, optional 
 trained by `Trainer(task, TrainConfig(...), run_dir).fit(resume=...)`; inference code reads the result
 with `load_checkpoint(run_dir_or_checkpoint)`. See grmg/train/trainer.py for the loop and
 grmg/train/checkpoint.py for the folder format.
+
+The names below load on first use (PEP 562), so that importing a torch-free submodule such as
+`grmg.train.flags` (the CLI does, to build its parser) does not import torch.
 """
 
-from grmg.train.checkpoint import latest_checkpoint, load_checkpoint, save_model_checkpoint
-from grmg.train.config import TrainConfig
-from grmg.train.ema import EMA
-from grmg.train.task import TrainTask, move_to
-from grmg.train.trainer import Trainer, TrainResult
+import importlib
+
+_EXPORTS = {
+    "EMA": "grmg.train.ema",
+    "TrainConfig": "grmg.train.config",
+    "TrainResult": "grmg.train.trainer",
+    "TrainTask": "grmg.train.task",
+    "Trainer": "grmg.train.trainer",
+    "latest_checkpoint": "grmg.train.checkpoint",
+    "load_checkpoint": "grmg.train.checkpoint",
+    "move_to": "grmg.train.task",
+    "save_model_checkpoint": "grmg.train.checkpoint",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'grmg.train' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)
+
 
 __all__ = [
     "EMA",

@@ -9,9 +9,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 # Fields that only change how a run is observed or executed, not what it computes: a resumed run may
 # change them. Every other field must match the checkpoint, or the resumed run would silently be a
@@ -77,6 +78,7 @@ class TrainConfig:
     def resolve_device(self, local_rank: int | None = None) -> torch.device:
         """The device this process trains on. Under DDP (local_rank given) a cuda run uses the rank's own
         GPU whatever index `device` names, since torchrun gives every process the same arguments."""
+        import torch  # here, not at the top: the CLI builds its flags from this module without torch
         if self.device == "auto":
             device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
         else:

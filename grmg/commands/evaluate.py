@@ -1,0 +1,109 @@
+"""`grmg eval`: CALVIN-style chain evaluation of an agent, or goal image quality of a goal generator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def _make_agent_factory(name: str):
+    if name == "expert":
+        from grmg.sim.expert import ExpertAgent
+
+        return ExpertAgent
+    if name == "random":
+        from grmg.rollout.agents import RandomAgent
+
+        return RandomAgent
+    raise SystemExit(f"grmg eval: unknown agent {name!r} (choose expert or random)")
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    if args.goal_images:
+        return _cmd_goal_images(args)
+    from grmg.rollout.chains import evaluate
+    from grmg.sim.variants import get_variant
+
+    try:
+        get_variant(args.variant)
+    except ValueError as e:
+        raise SystemExit(f"grmg eval: {e}") from None
+    if args.chains < 1:
+        raise SystemExit(f"grmg eval: --chains must be at least 1, got {args.chains}")
+    report = evaluate(
+        _make_agent_factory(args.agent),
+        variant=args.variant.upper(),
+        chains=args.chains,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        progress=not args.quiet,
+    )
+    data = report.to_json()
+    if args.out:
+        Path(args.out).write_text(json.dumps(data, indent=1))
+    if args.json:
+        print(json.dumps({k: v for k, v in data.items() if k != "results"}, indent=1))
+    else:
+        print(report.table())
+    return 0
+
+
+def _cmd_goal_images(args: argparse.Namespace) -> int:
+    if not args.goalgen or not args.data:
+        raise SystemExit("grmg eval --goal-images needs --goalgen CKPT and --data DIR")
+    from grmg.goalgen import GoalGenerator
+    from grmg.rollout.goal_eval import GoalEvalSettings, evaluate_goal_images
+
+    try:
+        generator = GoalGenerator.from_checkpoint(args.goalgen)
+        settings = GoalEvalSettings(samples=args.samples, split=args.split, seed=args.seed)
+        scores = evaluate_goal_images(generator, args.data, settings, progress=not args.quiet)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"grmg eval --goal-images: {e}") from None
+    data = {
+        "scores": scores.to_json(),
+        "settings": {
+            "goalgen": str(args.goalgen),
+            "data": str(args.data),
+            "split": args.split,
+            "samples": args.samples,
+            "seed": args.seed,
+            "sampler": generator.config.sampler,
+            "sample_steps": generator.config.sample_steps,
+            "use_progress": generator.config.use_progress,
+        },
+    }
+    if args.out:
+        Path(args.out).write_text(json.dumps(data, indent=1))
+    if args.json:
+        print(json.dumps(data, indent=1))
+    else:
+        s = scores
+        print(f"{s.n} goal images ({args.split}): MSE {s.mse:.1f}  PSNR {s.psnr:.2f} dB  SSIM {s.ssim:.3f}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="CALVIN-style chain evaluation of an agent",
+        description="Run an agent through chains of 5 feasible tasks (each given only after the previous "
+        "succeeded) and report the success rate of 1..5 tasks in a row and the average length.",
+    )
+    p.add_argument("--agent", default="expert", choices=["expert", "random"], help="which agent to evaluate")
+    p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
+    p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")
+    p.add_argument("--max-steps", type=int, default=150, help="control steps allowed per subtask (default 150 = 15 s)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+    p.add_argument("--out", help="also write the full report with every chain to this JSON file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("goal images (the paper's Table II)")
+    g.add_argument("--goal-images", action="store_true", help="score a goal generator instead of running chains")
+    g.add_argument("--goalgen", help="goal generator checkpoint or run folder")
+    g.add_argument("--data", help="recordings folder whose held-out episodes supply the true goal frames")
+    g.add_argument("--samples", type=int, default=200, help="frames to generate goals for (default 200)")
+    g.add_argument("--split", default="heldout", choices=["heldout", "train", "all"], help="which episodes")
+    p.set_defaults(func=_cmd_eval)
+

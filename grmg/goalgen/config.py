@@ -1,0 +1,78 @@
+"""Goal generator configurations: one code path, three sizes.
+
+``tiny`` exists for tests (trains in seconds), ``cpu`` is sized to learn useful 64x64 goal images on
+two CPU cores in about an hour, ``gpu`` is the same model wider and at 128x128. The diffusion
+model works in pixel space: no pretrained VAE can be downloaded here, and at 64-128 px a UNet on
+pixels is cheaper than training an autoencoder first.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields, replace
+
+
+@dataclass(frozen=True)
+class GoalGenConfig:
+    image_size: int = 64
+    block_out_channels: tuple[int, ...] = (32, 64, 96, 128)
+    attention_levels: tuple[int, ...] = (2, 3)  # which resolutions get self- and cross-attention
+    layers_per_block: int = 1
+    attention_head_dim: int = 16
+    norm_num_groups: int = 8
+    text_dim: int = 384  # all-MiniLM-L6-v2 token embeddings
+    # Diffusion (DESIGN.md, "Goal generator"): DDPM training, a fast multistep sampler at inference.
+    train_timesteps: int = 1000
+    beta_schedule: str = "squaredcos_cap_v2"
+    sampler: str = "dpm"  # "dpm" (DPM-Solver++ multistep) or "ddim"
+    sample_steps: int = 20
+    text_guidance: float = 7.5
+    image_guidance: float = 2.5
+    # Classifier-free dropout, as InstructPix2Pix: text only, image only, both.
+    drop_text: float = 0.05
+    drop_image: float = 0.05
+    drop_both: float = 0.05
+    use_progress: bool = True  # False: the paper's "w/o progress" ablation (bare instruction as prompt)
+    goal_offset: tuple[int, int] = (7, 7)  # target = frame N ahead at 10 Hz (paper: 20-22 at 30 Hz)
+
+    def __post_init__(self) -> None:
+        if self.image_size % (2 ** (len(self.block_out_channels) - 1)):
+            raise ValueError(f"image_size {self.image_size} must be divisible by 2^(levels-1)")
+        if any(not 0 <= lvl < len(self.block_out_channels) for lvl in self.attention_levels):
+            raise ValueError(f"attention_levels {self.attention_levels} out of range")
+        if self.sampler not in ("dpm", "ddim"):
+            raise ValueError(f"sampler must be 'dpm' or 'ddim'; got {self.sampler!r}")
+        if self.drop_text + self.drop_image + self.drop_both > 1:
+            raise ValueError("classifier-free dropout probabilities sum to more than 1")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict) -> GoalGenConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"goal generator config has unknown fields {unknown}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+    def dumps(self) -> str:
+        return json.dumps(self.to_json(), indent=1)
+
+
+CONFIGS: dict[str, GoalGenConfig] = {
+    "tiny": GoalGenConfig(
+        image_size=16, block_out_channels=(16, 32), attention_levels=(1,), attention_head_dim=8, sample_steps=4
+    ),
+    "cpu": GoalGenConfig(),
+    "gpu": GoalGenConfig(
+        image_size=128, block_out_channels=(64, 128, 256, 256), attention_levels=(1, 2, 3), layers_per_block=2,
+        attention_head_dim=32, norm_num_groups=32,
+    ),
+}
+
+
+def get_config(name: str, **overrides: object) -> GoalGenConfig:
+    if name not in CONFIGS:
+        raise ValueError(f"unknown goal generator config {name!r}; choose from {sorted(CONFIGS)}")
+    return replace(CONFIGS[name], **overrides)

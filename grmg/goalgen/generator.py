@@ -1,0 +1,85 @@
+"""The goal generator's public call: ``generate(image, instruction, progress) -> goal image``.
+
+It owns what inference needs besides the weights: prompt construction with the progress sentence
+(or without it, for the ablation), the frozen text encoder, resizing to the model's resolution,
+and the sampler settings. Batched: one call generates goals for many (image, instruction, progress)
+triples in one pass of the sampler.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grmg.goalgen.config import GoalGenConfig
+from grmg.goalgen.model import GoalDiffusion, sample_goals, to_uint8, to_unit
+from grmg.images import resize_square
+from grmg.progress import bin_of_progress, progress_prompt
+from grmg.text import get_text_encoder
+from grmg.train.checkpoint import load_checkpoint
+
+TASK_NAME = "goalgen"  # the checkpoint's "task" field
+
+
+class GoalGenerator:
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None) -> GoalGenerator:
+        """A checkpoint folder, or a run folder (its newest checkpoint); EMA weights, never pickle."""
+        config, state = load_checkpoint(path)
+        if config.get("task") != TASK_NAME:
+            raise ValueError(f"{path}: a {config.get('task')!r} checkpoint, not a goal generator ({TASK_NAME!r})")
+        model = GoalDiffusion(GoalGenConfig.from_json(config["model"]))
+        model.load_state_dict(state)
+        return cls(model, device)
+
+    def __init__(self, model: GoalDiffusion, device: str | torch.device | None = None) -> None:
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.model = model.to(self.device).eval()
+        self.config = model.config
+        self.text = get_text_encoder(self.device)
+
+    def prompts(self, instructions: Sequence[str], progress: Sequence[float]) -> list[str]:
+        """Progress in [0, 1] is floored to its bin (DESIGN.md); ignored by a no-progress model."""
+        if self.config.use_progress:
+            return [progress_prompt(i, bin_of_progress(p)) for i, p in zip(instructions, progress, strict=True)]
+        return [progress_prompt(i, None) for i in instructions]
+
+    def generate(
+        self,
+        image: np.ndarray,
+        instruction: str | Sequence[str],
+        progress: float | Sequence[float] = 0.0,
+        seed: int | None = None,
+        steps: int | None = None,
+    ) -> np.ndarray:
+        """RGB uint8 (H, W, 3) or (B, H, W, 3) square images -> goal images of the same layout at the
+        model's resolution. A single instruction/progress applies to the whole batch."""
+        single = image.ndim == 3
+        images = image[None] if single else image
+        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+            raise ValueError(f"image must be uint8 (H, W, 3) or (B, H, W, 3); got {image.shape} {image.dtype}")
+        b = len(images)
+        instructions = [instruction] * b if isinstance(instruction, str) else list(instruction)
+        prog = [float(progress)] * b if isinstance(progress, int | float) else [float(p) for p in progress]
+        if len(instructions) != b or len(prog) != b:
+            raise ValueError(f"{b} images need {b} instructions and progress values")
+        size = self.config.image_size
+        small = np.stack([resize_square(im, size) for im in images])
+        x = to_unit(torch.from_numpy(small).permute(0, 3, 1, 2)).to(self.device)
+        text, null = self.text.encode(self.prompts(instructions, prog)), self.text.encode([""])
+        gen = torch.Generator().manual_seed(seed) if seed is not None else None
+        out = sample_goals(
+            self.model,
+            x,
+            text.tokens.to(self.device),
+            text.mask.to(self.device),
+            null.tokens.to(self.device),
+            null.mask.to(self.device),
+            generator=gen,
+            steps=steps,
+        )
+        goals = to_uint8(out).permute(0, 2, 3, 1).cpu().numpy()
+        return goals[0] if single else goals

@@ -1,0 +1,137 @@
+"""The progress-guided goal image diffusion model (InstructPix2Pix-style, in pixel space).
+
+The UNet sees the noisy goal image concatenated channel-wise with the current static image and
+cross-attends to the prompt's token embeddings. Training is DDPM epsilon-prediction with
+InstructPix2Pix's classifier-free dropout (text only, image only, both); sampling combines the
+three predictions with separate text and image guidance scales, batched into one forward pass.
+"""
+
+from __future__ import annotations
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler, UNet2DConditionModel
+from torch import nn
+from torch.nn import functional as F
+
+from grmg.goalgen.config import GoalGenConfig
+
+
+def to_unit(images: torch.Tensor) -> torch.Tensor:
+    """uint8 (B, 3, H, W) -> float in [-1, 1], the range the diffusion model works in."""
+    return images.float() / 127.5 - 1.0
+
+
+def to_uint8(images: torch.Tensor) -> torch.Tensor:
+    return ((images.clamp(-1, 1) + 1.0) * 127.5).round().to(torch.uint8)
+
+
+class GoalDiffusion(nn.Module):
+    def __init__(self, config: GoalGenConfig) -> None:
+        super().__init__()
+        self.config = config
+        levels = range(len(config.block_out_channels))
+        attn = set(config.attention_levels)
+        self.unet = UNet2DConditionModel(
+            sample_size=config.image_size,
+            in_channels=6,  # noisy goal + current image
+            out_channels=3,
+            layers_per_block=config.layers_per_block,
+            block_out_channels=config.block_out_channels,
+            down_block_types=tuple("CrossAttnDownBlock2D" if i in attn else "DownBlock2D" for i in levels),
+            up_block_types=tuple("CrossAttnUpBlock2D" if i in attn else "UpBlock2D" for i in reversed(levels)),
+            cross_attention_dim=config.text_dim,
+            attention_head_dim=config.attention_head_dim,
+            norm_num_groups=config.norm_num_groups,
+        )
+
+    def forward(
+        self,
+        noisy: torch.Tensor,
+        timesteps: torch.Tensor,
+        cond_image: torch.Tensor,
+        text_tokens: torch.Tensor,
+        text_mask: torch.Tensor,
+    ) -> torch.Tensor:
+        """Predicted noise for ``noisy`` goals given the current image and the prompt tokens."""
+        x = torch.cat([noisy, cond_image], dim=1)
+        return self.unet(x, timesteps, encoder_hidden_states=text_tokens, encoder_attention_mask=text_mask).sample
+
+
+def noise_scheduler(config: GoalGenConfig) -> DDPMScheduler:
+    return DDPMScheduler(num_train_timesteps=config.train_timesteps, beta_schedule=config.beta_schedule)
+
+
+def sampler(config: GoalGenConfig) -> DPMSolverMultistepScheduler | DDIMScheduler:
+    """A fresh inference scheduler (multistep solvers keep state between steps, so never share one)."""
+    cls = DPMSolverMultistepScheduler if config.sampler == "dpm" else DDIMScheduler
+    return cls(num_train_timesteps=config.train_timesteps, beta_schedule=config.beta_schedule)
+
+
+def dropout_masks(batch: int, config: GoalGenConfig, generator: torch.Generator | None) -> tuple[torch.Tensor, ...]:
+    """(drop_text, drop_image) booleans per sample: text only, image only and both, disjointly."""
+    r = torch.rand(batch, generator=generator)
+    t_only = r < config.drop_text
+    i_only = (r >= config.drop_text) & (r < config.drop_text + config.drop_image)
+    both = (r >= config.drop_text + config.drop_image) & (r < config.drop_text + config.drop_image + config.drop_both)
+    return t_only | both, i_only | both
+
+
+def diffusion_loss(
+    model: nn.Module,
+    config: GoalGenConfig,
+    scheduler: DDPMScheduler,
+    image: torch.Tensor,
+    goal: torch.Tensor,
+    text_tokens: torch.Tensor,
+    text_mask: torch.Tensor,
+    null_tokens: torch.Tensor,
+    null_mask: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Epsilon-prediction MSE on a batch. ``image`` and ``goal`` are in [-1, 1]; ``null_*`` is the
+    encoding of the empty prompt, which replaces the text of the text-dropped samples. ``model`` may be
+    a DistributedDataParallel wrapper, hence the separate ``config``; it is called exactly once."""
+    b, device = goal.shape[0], goal.device
+    drop_text, drop_image = (m.to(device) for m in dropout_masks(b, config, generator))
+    tokens = torch.where(drop_text[:, None, None], null_tokens.expand_as(text_tokens), text_tokens)
+    mask = torch.where(drop_text[:, None], null_mask.expand_as(text_mask), text_mask)
+    cond = image * (~drop_image)[:, None, None, None]
+    noise = torch.randn(goal.shape, generator=generator).to(device)
+    t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(device)
+    noisy = scheduler.add_noise(goal, noise, t)
+    return F.mse_loss(model(noisy, t, cond, tokens, mask), noise)
+
+
+@torch.no_grad()
+def sample_goals(
+    model: GoalDiffusion,
+    image: torch.Tensor,
+    text_tokens: torch.Tensor,
+    text_mask: torch.Tensor,
+    null_tokens: torch.Tensor,
+    null_mask: torch.Tensor,
+    generator: torch.Generator | None = None,
+    steps: int | None = None,
+    text_guidance: float | None = None,
+    image_guidance: float | None = None,
+) -> torch.Tensor:
+    """Goal images in [-1, 1] for current images in [-1, 1], with dual classifier-free guidance:
+    eps = e(-, -) + s_img (e(img, -) - e(-, -)) + s_txt (e(img, txt) - e(img, -))."""
+    cfg = model.config
+    steps = steps or cfg.sample_steps
+    s_txt = cfg.text_guidance if text_guidance is None else text_guidance
+    s_img = cfg.image_guidance if image_guidance is None else image_guidance
+    b, device = image.shape[0], image.device
+    sched = sampler(cfg)
+    sched.set_timesteps(steps, device=device)
+    x = torch.randn(image.shape, generator=generator).to(device) * sched.init_noise_sigma
+    null_t, null_m = null_tokens.expand_as(text_tokens), null_mask.expand_as(text_mask)
+    cond = torch.cat([image, image, torch.zeros_like(image)])
+    tokens = torch.cat([text_tokens, null_t, null_t])
+    mask = torch.cat([text_mask, null_m, null_m])
+    for t in sched.timesteps:
+        inp = sched.scale_model_input(x, t).repeat(3, 1, 1, 1)
+        e_full, e_img, e_none = model(inp, t.expand(3 * b), cond, tokens, mask).chunk(3)
+        eps = e_none + s_img * (e_img - e_none) + s_txt * (e_full - e_img)
+        x = sched.step(eps, t, x, generator=generator).prev_sample
+    return x.clamp(-1, 1)

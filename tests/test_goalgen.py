@@ -1,0 +1,153 @@
+"""The goal generator: prompts, dropout, guidance batching, learning, checkpoints, resume, CLI.
+
+Real data throughout: a handful of scripted demonstrations written by `grmg data generate`'s
+library call at 32 px, read back through the dataset, trained with the shared loop.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk
+import torch
+
+from grmg.cli import main
+from grmg.data import GoalGenDataConfig, GoalGenDataset
+from grmg.datagen import GenerateConfig, generate
+from grmg.goalgen import GoalGenerator, get_config
+from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, sample_goals, to_unit
+from grmg.goalgen.train_task import GoalGenTask
+from grmg.text import get_text_encoder
+from grmg.train import TrainConfig, Trainer
+
+TASKS = ("open_drawer", "close_drawer", "turn_on_light", "turn_off_light")
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("goalgen-data")
+    generate(GenerateConfig(folder, episodes=4, tasks=TASKS, image_size=32))
+    return folder
+
+
+def tiny_train(steps: int, **overrides) -> TrainConfig:
+    return TrainConfig(steps=steps, batch_size=4, lr=1e-3, warmup_steps=1, log_every=1, ckpt_every=2, **overrides)
+
+
+def test_prompts_with_and_without_progress(data: Path) -> None:
+    bins = torch.tensor([0, 7])
+    task = GoalGenTask(data, get_config("tiny"))
+    assert task.prompts(["open the drawer", "turn on the light"], bins) == [
+        "open the drawer And 0% of the instruction has been completed.",
+        "turn on the light And 70% of the instruction has been completed.",
+    ]
+    ablation = GoalGenTask(data, get_config("tiny", use_progress=False))
+    assert ablation.prompts(["open the drawer", "turn on the light"], bins) == ["open the drawer", "turn on the light"]
+    gen = GoalGenerator(GoalDiffusion(get_config("tiny")))
+    expected = "close the drawer And 30% of the instruction has been completed."
+    assert gen.prompts(["close the drawer"], [0.349]) == [expected]
+
+
+def test_dropout_rates_match_instructpix2pix() -> None:
+    cfg = get_config("tiny")
+    drop_text, drop_image = dropout_masks(200_000, cfg, torch.Generator().manual_seed(0))
+    text_only = (drop_text & ~drop_image).float().mean().item()
+    image_only = (drop_image & ~drop_text).float().mean().item()
+    both = (drop_text & drop_image).float().mean().item()
+    for rate in (text_only, image_only, both):
+        assert rate == pytest.approx(0.05, abs=0.003)
+
+
+def test_dual_guidance_is_one_forward_pass_per_step() -> None:
+    cfg = get_config("tiny")
+    model = GoalDiffusion(cfg).eval()
+    batches = []
+    model.unet.register_forward_hook(lambda _m, inp, _out: batches.append(inp[0].shape[0]))
+    text = get_text_encoder("cpu")
+    emb, null = text.encode(["open the drawer", "close the drawer"]), text.encode([""])
+    image = torch.zeros(2, 3, cfg.image_size, cfg.image_size)
+    out = sample_goals(model, image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
+    assert out.shape == (2, 3, 16, 16) and out.abs().max() <= 1
+    assert batches == [6] * cfg.sample_steps  # (text+image, image only, neither) x batch 2, once per step
+
+
+def test_tiny_model_overfits_a_few_samples(data: Path) -> None:
+    torch.manual_seed(0)
+    cfg = get_config("tiny", drop_text=0.0, drop_image=0.0, drop_both=0.0)
+    ds = GoalGenDataset.from_folder(data, config=GoalGenDataConfig(cfg.image_size, cfg.goal_offset))
+    batch = [ds[i] for i in np.linspace(0, len(ds) - 1, 4).astype(int)]
+    image = to_unit(torch.from_numpy(np.stack([s["image"] for s in batch])))
+    goal = to_unit(torch.from_numpy(np.stack([s["goal"] for s in batch])))
+    text = get_text_encoder("cpu")
+    emb, null = text.encode([s["instruction"] for s in batch]), text.encode([""])
+    model, sched = GoalDiffusion(cfg), noise_scheduler(cfg)
+    args = (image, goal, emb.tokens, emb.mask, null.tokens, null.mask)
+
+    def fixed_loss() -> float:
+        with torch.no_grad():
+            losses = [diffusion_loss(model, cfg, sched, *args, torch.Generator().manual_seed(k)) for k in range(8)]
+        return float(torch.stack(losses).mean())
+
+    before = fixed_loss()
+    opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    for _ in range(120):
+        opt.zero_grad()
+        diffusion_loss(model, cfg, sched, *args).backward()
+        opt.step()
+    after = fixed_loss()
+    assert after < before / 4, (before, after)
+
+
+def test_checkpoint_round_trip_grid_and_rerun_log(data: Path, tmp_path: Path) -> None:
+    task = GoalGenTask(data, get_config("tiny"))
+    result = Trainer(task, tiny_train(2, sample_every=2), tmp_path / "run", progress=False).fit()
+    gen = GoalGenerator.from_checkpoint(tmp_path / "run")
+    loaded, trained = gen.model.state_dict(), result.ema_model.state_dict()
+    assert loaded.keys() == trained.keys() and all(torch.equal(loaded[k], trained[k]) for k in loaded)
+    frame = np.zeros((32, 32, 3), np.uint8)
+    a = gen.generate(np.stack([frame, frame]), ["open the drawer", "close the drawer"], [0.0, 0.5], seed=3)
+    b = gen.generate(np.stack([frame, frame]), ["open the drawer", "close the drawer"], [0.0, 0.5], seed=3)
+    assert a.shape == (2, 16, 16, 3) and a.dtype == np.uint8 and np.array_equal(a, b)
+    assert gen.generate(frame, "open the drawer", 0.2, seed=1).shape == (16, 16, 3)
+    assert (tmp_path / "run/samples/step_00000002.png").is_file()
+    [rrd] = (tmp_path / "run/samples").glob("*.rrd")
+    entities = {c.entity_path for c in rerun.chunk.RrdReader(rrd).stream().to_chunks()}
+    assert {"/held_out/grid", "/held_out/prompts"} <= entities
+    with pytest.raises(ValueError, match="not a goal generator"):
+        cfg = json.loads((result.checkpoint / "config.json").read_text())
+        (result.checkpoint / "config.json").write_text(json.dumps(cfg | {"task": "policy"}))
+        GoalGenerator.from_checkpoint(result.checkpoint)
+
+
+def test_resumed_goalgen_run_matches_an_uninterrupted_one(data: Path, tmp_path: Path) -> None:
+    """A run killed right after its step-2 checkpoint (the folder holds just that checkpoint; the SIGKILL
+    itself is exercised on the toy task in test_train.py) resumes to the uninterrupted run's weights."""
+    cfg = get_config("tiny")
+    straight = Trainer(GoalGenTask(data, cfg), tiny_train(4), tmp_path / "a", progress=False).fit()
+    shutil.copytree(tmp_path / "a/checkpoints/step_00000002", tmp_path / "b/checkpoints/step_00000002")
+    resumed = Trainer(GoalGenTask(data, cfg), tiny_train(4), tmp_path / "b", progress=False).fit(resume=True)
+    assert resumed.step == 4
+    for (name, p), q in zip(straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True):
+        assert torch.allclose(p, q, atol=1e-6), name
+
+
+def test_cli_trains_and_evaluates(data: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run = tmp_path / "cli-run"
+    args = ["train", "goalgen", "--data", str(data), "--out", str(run), "--config", "tiny", "--steps", "2", "--quiet"]
+    assert main([*args, "--batch-size", "4", "--no-progress"]) == 0
+    assert json.loads((run / "checkpoints/step_00000002/config.json").read_text())["model"]["use_progress"] is False
+    with pytest.raises(SystemExit, match=r"already|exist|checkpoint"):
+        main([*args, "--batch-size", "4"])  # a fresh run into a used folder is refused
+    capsys.readouterr()
+    assert main(["eval", "--goal-images", "--goalgen", str(run), "--data", str(data), "--split", "all",
+                 "--samples", "5", "--json", "--quiet"]) == 0  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    scores = report["scores"]
+    assert scores["n"] == 5 and scores["mse"] > 0 and 0 < scores["psnr"] < 100 and -1 <= scores["ssim"] <= 1
+    assert report["settings"]["use_progress"] is False
+    with pytest.raises(SystemExit, match="needs --goalgen"):
+        main(["eval", "--goal-images", "--data", str(data)])
