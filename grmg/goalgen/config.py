@@ -16,7 +16,9 @@ from dataclasses import asdict, dataclass, fields, replace
 class GoalGenConfig:
     image_size: int = 64
     block_out_channels: tuple[int, ...] = (32, 64, 96, 128)
-    attention_levels: tuple[int, ...] = (2, 3)  # which resolutions get self- and cross-attention
+    # Which resolutions get self- and cross-attention (the mid block always has both). Only the 8x8 level
+    # by default: attention at 16x16 as well made a CPU forward pass 1.7x slower (184 vs 110 ms, batch 3).
+    attention_levels: tuple[int, ...] = (3,)
     layers_per_block: int = 1
     attention_head_dim: int = 16
     norm_num_groups: int = 8
@@ -25,7 +27,7 @@ class GoalGenConfig:
     train_timesteps: int = 1000
     beta_schedule: str = "squaredcos_cap_v2"
     sampler: str = "dpm"  # "dpm" (DPM-Solver++ multistep) or "ddim"
-    sample_steps: int = 20
+    sample_steps: int = 10  # DPM-Solver++ (2M) steps; the closed loop pays this per regenerated goal
     text_guidance: float = 7.5
     image_guidance: float = 2.5
     # Classifier-free dropout, as InstructPix2Pix: text only, image only, both.

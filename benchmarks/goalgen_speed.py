@@ -1,0 +1,103 @@
+"""Goal generator speed on this machine: training samples/s and milliseconds per generated goal image.
+
+    python benchmarks/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N]
+
+Training is timed on random tensors of the configuration's resolution with real prompt embeddings
+(a full AdamW step: forward, backward, clipping, update), after one warm-up step. Generation is
+``GoalGenerator.generate`` with the configuration's sampler and step count, for one image and for a
+batch of 8 (per-image time reported). Writes benchmarks/results/goalgen_speed.{md,json}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grmg.goalgen import GoalDiffusion, GoalGenerator, get_config
+from grmg.goalgen.model import diffusion_loss, noise_scheduler
+from grmg.text import get_text_encoder
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def train_rate(name: str, batch: int, steps: int) -> float:
+    cfg = get_config(name)
+    model, sched = GoalDiffusion(cfg), noise_scheduler(cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    text = get_text_encoder("cpu")
+    prompt = "open the drawer And 30% of the instruction has been completed."
+    emb, null = text.encode([prompt] * batch), text.encode([""])
+    image = torch.rand(batch, 3, cfg.image_size, cfg.image_size) * 2 - 1
+    goal = torch.rand_like(image) * 2 - 1
+
+    def step() -> None:
+        opt.zero_grad()
+        diffusion_loss(model, cfg, sched, image, goal, emb.tokens, emb.mask, null.tokens, null.mask).backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+
+    step()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return batch * steps / (time.perf_counter() - t0)
+
+
+def generate_ms(name: str, batch: int, repeats: int) -> float:
+    cfg = get_config(name)
+    gen = GoalGenerator(GoalDiffusion(cfg), device="cpu")
+    images = np.random.default_rng(0).integers(0, 256, (batch, cfg.image_size, cfg.image_size, 3), dtype=np.uint8)
+    gen.generate(images, "open the drawer", 0.3, seed=0)
+    t0 = time.perf_counter()
+    for k in range(repeats):
+        gen.generate(images, "open the drawer", 0.3, seed=k)
+    return 1000 * (time.perf_counter() - t0) / (repeats * batch)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--configs", default="tiny,cpu,gpu")
+    parser.add_argument("--steps", type=int, default=5, help="timed training steps per configuration")
+    # One thread by default: on this 2-core machine two threads were often far slower under any other load.
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    batches = {"tiny": 8, "cpu": 16, "gpu": 8}
+    rows = {}
+    for name in args.configs.split(","):
+        cfg = get_config(name)
+        params = sum(p.numel() for p in GoalDiffusion(cfg).parameters())
+        rows[name] = {
+            "image_size": cfg.image_size,
+            "params_m": params / 1e6,
+            "train_batch": batches[name],
+            "train_samples_per_s": train_rate(name, batches[name], args.steps),
+            "sampler": f"{cfg.sampler} x{cfg.sample_steps}",
+            "ms_per_goal_batch1": generate_ms(name, 1, 2),
+            "ms_per_goal_batch8": generate_ms(name, 8, 1),
+        }
+        print(name, rows[name], flush=True)
+    lines = [
+        f"# Goal generator speed (CPU, {args.threads} threads)\n",
+        "| config | px | params (M) | train samples/s (batch) | sampler | ms/goal, batch 1 | ms/goal, batch 8 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        lines.append(
+            f"| {name} | {r['image_size']} | {r['params_m']:.2f} | {r['train_samples_per_s']:.1f} "
+            f"({r['train_batch']}) | {r['sampler']} | {r['ms_per_goal_batch1']:.0f} | {r['ms_per_goal_batch8']:.0f} |"
+        )
+    md = "\n".join(lines) + "\n"
+    print(md)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "goalgen_speed.md").write_text(md)
+    (RESULTS / "goalgen_speed.json").write_text(json.dumps({"settings": vars(args), "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
