@@ -1,6 +1,10 @@
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# One torch thread per process: on a 2-core machine two intra-op threads slowed the tiny models'
+# training ~20x whenever anything else ran (the browser, a subprocess, another test run). Subprocesses
+# the tests start (DDP, SIGKILL tests) inherit it.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 import pytest
