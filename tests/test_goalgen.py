@@ -113,6 +113,10 @@ def test_checkpoint_round_trip_grid_and_rerun_log(data: Path, tmp_path: Path) ->
     b = gen.generate(np.stack([frame, frame]), ["open the drawer", "close the drawer"], [0.0, 0.5], seed=3)
     assert a.shape == (2, 16, 16, 3) and a.dtype == np.uint8 and np.array_equal(a, b)
     assert gen.generate(frame, "open the drawer", 0.2, seed=1).shape == (16, 16, 3)
+    fast = GoalGenerator.from_checkpoint(tmp_path / "run", sampler="dpm", sample_steps=2)
+    assert (fast.config.sampler, fast.config.sample_steps) == ("dpm", 2)
+    with pytest.raises(ValueError, match="overridden"):
+        GoalGenerator.from_checkpoint(tmp_path / "run", image_size=32)
     assert (tmp_path / "run/samples/step_00000002.png").is_file()
     [rrd] = (tmp_path / "run/samples").glob("*.rrd")
     entities = {c.entity_path for c in rerun.chunk.RrdReader(rrd).stream().to_chunks()}

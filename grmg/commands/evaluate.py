@@ -56,7 +56,8 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
     from grmg.rollout.goal_eval import GoalEvalSettings, evaluate_goal_images
 
     try:
-        generator = GoalGenerator.from_checkpoint(args.goalgen)
+        overrides = {"sampler": args.sampler, "sample_steps": args.sample_steps}
+        generator = GoalGenerator.from_checkpoint(args.goalgen, **{k: v for k, v in overrides.items() if v is not None})
         settings = GoalEvalSettings(samples=args.samples, split=args.split, seed=args.seed)
         scores = evaluate_goal_images(generator, args.data, settings, progress=not args.quiet)
     except (ValueError, FileNotFoundError) as e:
@@ -105,5 +106,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--data", help="recordings folder whose held-out episodes supply the true goal frames")
     g.add_argument("--samples", type=int, default=200, help="frames to generate goals for (default 200)")
     g.add_argument("--split", default="heldout", choices=["heldout", "train", "all"], help="which episodes")
+    g.add_argument("--sampler", choices=["ddim", "dpm"], help="override the checkpoint's sampler")
+    g.add_argument("--sample-steps", type=int, help="override the checkpoint's number of sampling steps")
     p.set_defaults(func=_cmd_eval)
 

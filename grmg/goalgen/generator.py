@@ -9,6 +9,7 @@ triples in one pass of the sampler.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,16 +23,24 @@ from grmg.text import get_text_encoder
 from grmg.train.checkpoint import load_checkpoint
 
 TASK_NAME = "goalgen"  # the checkpoint's "task" field
+INFERENCE_FIELDS = frozenset({"sampler", "sample_steps", "text_guidance", "image_guidance"})
 
 
 class GoalGenerator:
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None) -> GoalGenerator:
-        """A checkpoint folder, or a run folder (its newest checkpoint); EMA weights, never pickle."""
+    def from_checkpoint(
+        cls, path: str | Path, device: str | torch.device | None = None, **sampling: object
+    ) -> GoalGenerator:
+        """A checkpoint folder, or a run folder (its newest checkpoint); EMA weights, never pickle.
+        ``sampling`` overrides the inference settings saved with the model (sampler, sample_steps,
+        text_guidance, image_guidance), e.g. for a faster closed loop."""
+        unknown = sorted(set(sampling) - INFERENCE_FIELDS)
+        if unknown:
+            raise ValueError(f"only {sorted(INFERENCE_FIELDS)} can be overridden at load time; got {unknown}")
         config, state = load_checkpoint(path)
         if config.get("task") != TASK_NAME:
             raise ValueError(f"{path}: a {config.get('task')!r} checkpoint, not a goal generator ({TASK_NAME!r})")
-        model = GoalDiffusion(GoalGenConfig.from_json(config["model"]))
+        model = GoalDiffusion(replace(GoalGenConfig.from_json(config["model"]), **sampling))
         model.load_state_dict(state)
         return cls(model, device)
 

@@ -62,9 +62,12 @@ def noise_scheduler(config: GoalGenConfig) -> DDPMScheduler:
 
 
 def sampler(config: GoalGenConfig) -> DPMSolverMultistepScheduler | DDIMScheduler:
-    """A fresh inference scheduler (multistep solvers keep state between steps, so never share one)."""
-    cls = DPMSolverMultistepScheduler if config.sampler == "dpm" else DDIMScheduler
-    return cls(num_train_timesteps=config.train_timesteps, beta_schedule=config.beta_schedule)
+    """A fresh inference scheduler (multistep solvers keep state between steps, so never share one),
+    keeping the predicted clean image inside [-1, 1] (see GoalGenConfig.sampler)."""
+    common = {"num_train_timesteps": config.train_timesteps, "beta_schedule": config.beta_schedule}
+    if config.sampler == "dpm":
+        return DPMSolverMultistepScheduler(**common, thresholding=True, sample_max_value=1.0)
+    return DDIMScheduler(**common, clip_sample=True, clip_sample_range=1.0)
 
 
 def dropout_masks(batch: int, config: GoalGenConfig, generator: torch.Generator | None) -> tuple[torch.Tensor, ...]:
