@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from grmg.commands import train_goalgen
+from grmg.commands import train_goalgen, train_policy
 
 
 def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
@@ -17,4 +17,5 @@ def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     )
     models = p.add_subparsers(dest="train_command", metavar="MODEL", required=True)
     train_goalgen.register(models)
+    train_policy.register(models)
     return models
