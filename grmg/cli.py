@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from grmg.commands import data, evaluate, train
+from grmg.commands import data, evaluate, rollout, train, viz
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
 
@@ -81,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.register(sub)
     data.register(sub)
     train.register(sub)
+    rollout.register(sub)
+    viz.register(sub)
 
     p = sub.add_parser("render", help="render the static and wrist cameras of a scene variant to PNG")
     p.add_argument("--variant", default="all", help="A-D or all (default all)")

@@ -6,39 +6,69 @@ import argparse
 import json
 from pathlib import Path
 
+from grmg.commands.agent_options import add_agent_options, agent_factory
 
-def _make_agent_factory(name: str):
-    if name == "expert":
+
+def _make_agent_factory(args: argparse.Namespace):
+    if args.agent == "expert":
         from grmg.sim.expert import ExpertAgent
 
         return ExpertAgent
-    if name == "random":
+    if args.agent == "random":
         from grmg.rollout.agents import RandomAgent
 
         return RandomAgent
-    raise SystemExit(f"grmg eval: unknown agent {name!r} (choose expert or random)")
+    if args.agent == "grmg":
+        return agent_factory(args, "grmg eval")
+    raise SystemExit(f"grmg eval: unknown agent {args.agent!r} (choose expert, random or grmg)")
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     if args.goal_images:
         return _cmd_goal_images(args)
     from grmg.rollout.chains import evaluate
+    from grmg.rollout.instructions import load_instructions
+    from grmg.sim.env import EnvConfig
     from grmg.sim.variants import get_variant
 
     try:
         get_variant(args.variant)
+        instructions = load_instructions(args.instructions) if args.instructions else None
     except ValueError as e:
         raise SystemExit(f"grmg eval: {e}") from None
-    if args.chains < 1:
-        raise SystemExit(f"grmg eval: --chains must be at least 1, got {args.chains}")
+    for flag, value, least in (
+        ("--chains", args.chains, 1),
+        ("--workers", args.workers, 1),
+        ("--max-steps", args.max_steps, 1),
+    ):
+        if value < least:
+            raise SystemExit(f"grmg eval: {flag} must be at least {least}, got {value}")
+    make_agent = _make_agent_factory(args)
+    learned = args.agent == "grmg"  # only a learned agent looks at the cameras: render for it alone
+    env_config = EnvConfig(variant=args.variant.upper(), image_size=args.image_size, render=learned)
+    recorder = None
+    if args.rerun:
+        from grmg.viz import EvalRecorder
+
+        recorder = EvalRecorder()
     report = evaluate(
-        _make_agent_factory(args.agent),
+        make_agent,
         variant=args.variant.upper(),
         chains=args.chains,
         seed=args.seed,
         max_steps=args.max_steps,
+        instructions=instructions,
+        env_config=env_config,
         progress=not args.quiet,
+        workers=args.workers,
+        observer=recorder,
     )
+    if learned:
+        report.settings["agent"] = make_agent.describe()
+    if args.instructions:
+        report.settings["instructions_file"] = str(args.instructions)
+    if recorder is not None:
+        report.settings["rerun"] = str(recorder.merge(args.rerun, [r.seed for r in report.results]))
     data = report.to_json()
     if args.out:
         Path(args.out).write_text(json.dumps(data, indent=1))
@@ -91,7 +121,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Run an agent through chains of 5 feasible tasks (each given only after the previous "
         "succeeded) and report the success rate of 1..5 tasks in a row and the average length.",
     )
-    p.add_argument("--agent", default="expert", choices=["expert", "random"], help="which agent to evaluate")
+    p.add_argument(
+        "--agent",
+        default="expert",
+        choices=["expert", "random", "grmg"],
+        help="the scripted expert, the random floor, or the GR-MG agent (--policy, --goalgen)",
+    )
     p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
     p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
     p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")
@@ -99,11 +134,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
     p.add_argument("--out", help="also write the full report with every chain to this JSON file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--instructions",
+        help="JSON file {task name: text}: give the agent this text instead of each listed task's own "
+        "phrasing (the paper's unseen-instructions setting)",
+    )
+    p.add_argument("--workers", type=int, default=1, help="chains in parallel processes; same result as 1 (default 1)")
+    p.add_argument(
+        "--rerun", metavar="OUT.rrd", help="also record every chain to this Rerun file (one recording per chain)"
+    )
+    add_agent_options(p, goalgen_flag=False)
     g = p.add_argument_group("goal images (the paper's Table II)")
     g.add_argument("--goal-images", action="store_true", help="score a goal generator instead of running chains")
-    g.add_argument("--goalgen", help="goal generator checkpoint or run folder")
+    g.add_argument("--goalgen", help="goal generator checkpoint or run folder (also the GR-MG agent's)")
     g.add_argument("--data", help="recordings folder whose held-out episodes supply the true goal frames")
     g.add_argument("--samples", type=int, default=200, help="frames to generate goals for (default 200)")
     g.add_argument("--split", default="heldout", choices=["heldout", "train", "all"], help="which episodes")
     p.set_defaults(func=_cmd_eval)
-

@@ -6,13 +6,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Protocol
 
 import numpy as np
 from tqdm import tqdm
 
-from grmg.sim.env import EnvConfig, TabletopEnv
+from grmg.sim.env import EnvConfig, Observation, TabletopEnv
 from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent, SubtaskResult, run_subtask
-from grmg.sim.tasks import facts_from_world, sample_chain
+from grmg.sim.tasks import Task, facts_from_world, sample_chain
 
 CHAIN_LENGTH = 5
 
@@ -79,23 +80,55 @@ def summarise(results: list[ChainResult]) -> tuple[list[float], float, dict[str,
     return rates, float(lengths.mean()) if len(results) else 0.0, per_task
 
 
+class ChainObserver(Protocol):
+    """Sees a chain as it runs (the Rerun recorder of ``grmg eval --rerun`` is one). One observer may
+    see many chains, one after another, in whichever process runs them."""
+
+    def start_chain(self, seed: int, tasks: list[Task], env: TabletopEnv) -> None: ...
+
+    def start_subtask(self, index: int, task: Task, instruction: str, agent: Agent) -> None: ...
+
+    def on_step(self, obs: Observation, action: np.ndarray) -> None: ...
+
+    def end_subtask(self, result: SubtaskResult) -> None: ...
+
+    def end_chain(self, result: ChainResult) -> None: ...
+
+
 def run_chain(
     env: TabletopEnv,
     agent: Agent,
     seed: int,
     instructions: dict[str, str] | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
+    observer: ChainObserver | None = None,
 ) -> ChainResult:
-    """Reset from ``seed``, sample a feasible chain from the reached state, run until a failure."""
+    """Reset from ``seed``, sample a feasible chain from the reached state, run until a failure.
+    ``instructions`` maps task names to the phrasing given to the agent (default: the first one)."""
     env.reset(seed)
     chain = sample_chain(facts_from_world(env.world_state()), np.random.default_rng(seed), CHAIN_LENGTH)
+    if observer is not None:
+        observer.start_chain(seed, chain, env)
     results = []
-    for task in chain:
+    for index, task in enumerate(chain):
         instruction = (instructions or {}).get(task.name, task.instructions[0])
-        results.append(run_subtask(env, agent, task, instruction, max_steps))
+        if observer is not None:
+            observer.start_subtask(index, task, instruction, agent)
+        on_step = observer.on_step if observer is not None else None
+        results.append(run_subtask(env, agent, task, instruction, max_steps, on_step=on_step))
+        if observer is not None:
+            observer.end_subtask(results[-1])
         if not results[-1].success:
             break
-    return ChainResult(seed, [t.name for t in chain], results)
+    result = ChainResult(seed, [t.name for t in chain], results)
+    if observer is not None:
+        observer.end_chain(result)
+    return result
+
+
+def agent_name(make_agent: Callable[[int], Agent]) -> str:
+    """An agent class's or factory's ``name`` (the report's), without building an agent."""
+    return str(getattr(make_agent, "name", getattr(make_agent, "__name__", "agent")))
 
 
 def evaluate(
@@ -107,21 +140,43 @@ def evaluate(
     instructions: dict[str, str] | None = None,
     env_config: EnvConfig | None = None,
     progress: bool = True,
+    workers: int = 1,
+    observer: ChainObserver | None = None,
 ) -> EvalReport:
-    """Evaluate the agent made by ``make_agent(seed)`` on ``chains`` chains of ``variant``.
-    Chain i uses seed ``seed + i`` for both the reset and the chain, so any two agents evaluated
-    with the same seed face the same scenes and the same task sequences."""
+    """Evaluate the agents made by ``make_agent`` on ``chains`` chains of ``variant``.
+
+    Chain i uses seed ``seed + i`` for the reset, the chain and its own agent, ``make_agent(seed + i)``:
+    any two agents evaluated with the same seed face the same scenes and task sequences, and a chain's
+    outcome depends on nothing but its seed, so ``workers`` processes (each with its own simulator,
+    and its own models when ``make_agent`` is a factory) give the same report as one."""
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
     config = env_config or EnvConfig(variant=variant, render=False)
-    env = TabletopEnv(config)
-    agent = make_agent(seed)
+    seeds = [seed + i for i in range(chains)]
+    name = agent_name(make_agent)
     started = time.perf_counter()
+    bar = tqdm(total=chains, desc=f"eval {name} on {variant}", disable=not progress, unit="chain")
     results: list[ChainResult] = []
-    bar = tqdm(range(chains), desc=f"eval {agent.name} on {variant}", disable=not progress, unit="chain")
-    for i in bar:
-        results.append(run_chain(env, agent, seed + i, instructions, max_steps))
+    if workers == 1:
+        env = TabletopEnv(config)
+        done = (run_chain(env, make_agent(s), s, instructions, max_steps, observer) for s in seeds)
+    else:
+        from grmg.rollout.parallel import run_chains_in_workers
+
+        done = run_chains_in_workers(make_agent, config, seeds, instructions, max_steps, observer, workers)
+    for result in done:
+        results.append(result)
+        bar.update()
         bar.set_postfix(avg_len=f"{np.mean([r.completed for r in results]):.2f}")
+    bar.close()
+    results.sort(key=lambda r: r.seed)
     rates, avg_len, per_task = summarise(results)
-    settings = {"seed": seed, "max_steps": max_steps, "control_hz": config.control_hz, "instructions": instructions}
-    return EvalReport(
-        agent.name, variant, chains, rates, avg_len, per_task, settings, time.perf_counter() - started, results
-    )
+    settings = {
+        "seed": seed,
+        "max_steps": max_steps,
+        "control_hz": config.control_hz,
+        "image_size": config.image_size if config.render else None,
+        "instructions": instructions,
+        "workers": workers,
+    }
+    return EvalReport(name, variant, chains, rates, avg_len, per_task, settings, time.perf_counter() - started, results)

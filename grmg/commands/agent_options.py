@@ -1,0 +1,54 @@
+"""The GR-MG agent's command-line options, shared by `grmg eval --agent grmg` and `grmg rollout`."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_agent_options(p: argparse.ArgumentParser, goalgen_flag: bool = True) -> None:
+    g = p.add_argument_group("GR-MG agent")
+    g.add_argument("--policy", help="policy checkpoint folder or run folder (its newest checkpoint)")
+    if goalgen_flag:
+        g.add_argument(
+            "--goalgen", help="goal generator checkpoint or run folder (not needed by a --no-goal-image policy)"
+        )
+    g.add_argument(
+        "--regenerate-every",
+        type=int,
+        help="n: regenerate the goal image every n control steps, 1 <= n < N (default N-1; N is the goal "
+        "generator's goal offset, 7 steps = 0.7 s by default)",
+    )
+    g.add_argument("--ensemble", action="store_true", help="ACT-style temporal ensembling of overlapping chunks")
+    g.add_argument("--ensemble-decay", type=float, default=0.01, help="ACT's m in exp(-m i) (default 0.01)")
+    g.add_argument("--sample-steps", type=int, help="diffusion sampler steps per goal (default: the checkpoint's)")
+    g.add_argument(
+        "--image-size",
+        type=int,
+        default=128,
+        help="rendered camera size, resized to each model's (default 128, the recorded size)",
+    )
+    g.add_argument("--device", default="cpu", help="torch device for both models (default cpu)")
+    g.add_argument("--torch-threads", type=int, default=1, help="torch threads per process (default 1)")
+
+
+def agent_factory(args: argparse.Namespace, command: str):
+    """The ``GRMGAgentFactory`` the options describe, its models loaded (so bad checkpoints fail now)."""
+    from grmg.rollout.agent import GRMGSettings
+    from grmg.rollout.factory import GRMGAgentFactory
+
+    if not args.policy:
+        raise SystemExit(f"{command}: the GR-MG agent needs --policy CKPT (and --goalgen CKPT)")
+    settings = GRMGSettings(
+        regenerate_every=args.regenerate_every,
+        temporal_ensemble=args.ensemble,
+        ensemble_decay=args.ensemble_decay,
+        sample_steps=args.sample_steps,
+        seed=args.seed,
+    )
+    threads = args.torch_threads if args.torch_threads and args.torch_threads > 0 else None
+    factory = GRMGAgentFactory(args.policy, args.goalgen, settings, device=args.device, torch_threads=threads)
+    try:
+        factory(args.seed)  # loads the models; bad checkpoints or settings fail before any chain runs
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"{command}: {e}") from None
+    return factory

@@ -1,0 +1,39 @@
+"""`--save OUT.rrd | --serve` for the commands that log to Rerun (`grmg rollout`, `grmg viz`)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_output_options(p: argparse.ArgumentParser) -> None:
+    out = p.add_mutually_exclusive_group()
+    out.add_argument(
+        "--save", metavar="OUT.rrd", help="write the recording to this file (open it with `rerun OUT.rrd`)"
+    )
+    out.add_argument("--serve", action="store_true", help="serve Rerun's web viewer on 127.0.0.1 and stream to it live")
+    p.add_argument("--grpc-port", type=int, default=0, help="with --serve: the gRPC port (default: a free one)")
+    p.add_argument("--web-port", type=int, default=0, help="with --serve: the web viewer's port (default: a free one)")
+
+
+def check_output(args: argparse.Namespace, command: str) -> None:
+    if not args.save and not args.serve:
+        raise SystemExit(f"{command}: choose where the recording goes: --save OUT.rrd or --serve")
+
+
+def open_output(args: argparse.Namespace, app: str, recording_id: str):
+    """The recording (``grmg.viz.sinks.Output``); prints the viewer's address when serving."""
+    from grmg.viz.sinks import open_output as open_sink
+
+    out = open_sink(app, recording_id, args.save, args.grpc_port, args.web_port)
+    if out.viewer is not None:
+        print(f"Rerun web viewer: {out.viewer.web_url}", flush=True)
+    return out
+
+
+def finish_output(out) -> None:
+    if out.viewer is None:
+        out.finish()
+        print(f"wrote {out.path}")
+        return
+    print("serving; press Ctrl-C to stop", flush=True)
+    out.finish()

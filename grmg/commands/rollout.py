@@ -1,0 +1,85 @@
+"""`grmg rollout`: run the GR-MG agent on one task or instruction and stream it to Rerun."""
+
+from __future__ import annotations
+
+import argparse
+
+from grmg.commands.agent_options import add_agent_options, agent_factory
+from grmg.commands.rerun_output import add_output_options, check_output, finish_output, open_output
+
+_DESCRIPTION = """\
+Run the GR-MG agent closed-loop in the simulator on one task (its success predicate decides when
+it is done) or on a free-form instruction (it runs --max-steps), and log every step to Rerun: both
+cameras, each generated goal image beside the static camera, the predicted progress, the 7 action
+values, the end effector's path in 3D, and the instruction, subtask boundaries and success as
+events, in a default layout. --save writes an .rrd file (open it with `rerun OUT.rrd`); --serve
+starts Rerun's web viewer on 127.0.0.1 and streams to it live.
+
+With --task the scene is reset from --seed, or from the next seed on which the task is feasible.
+"""
+
+
+def _resolve_task(args: argparse.Namespace):
+    from grmg.sim.tasks import get_task
+
+    if not args.task and not args.instruction:
+        raise SystemExit("grmg rollout: give --task NAME or --instruction TEXT (or both)")
+    try:
+        return get_task(args.task) if args.task else None
+    except ValueError as e:
+        raise SystemExit(f"grmg rollout: {e}") from None
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    check_output(args, "grmg rollout")
+    task = _resolve_task(args)
+    from grmg.episodes.labels import validate_label
+    from grmg.sim.env import EnvConfig, TabletopEnv
+    from grmg.sim.runner import reset_for, run_subtask
+    from grmg.sim.variants import get_variant
+
+    try:
+        get_variant(args.variant)
+        instruction = validate_label(args.instruction) if args.instruction else task.instructions[0]
+    except ValueError as e:
+        raise SystemExit(f"grmg rollout: {e}") from None
+    factory = agent_factory(args, "grmg rollout")
+    agent = factory(args.seed)
+    env = TabletopEnv(EnvConfig(variant=args.variant.upper(), image_size=args.image_size, render=True))
+    seed = reset_for(env, task, args.seed) if task is not None else args.seed
+    if task is None:
+        env.reset(seed)
+    elif seed != args.seed:
+        print(f"{task.name} is not feasible from seed {args.seed}; starting from seed {seed}")
+
+    from grmg.viz import RolloutRecorder
+
+    out = open_output(args, "grmg_rollout", f"seed_{seed}")
+    recorder = RolloutRecorder(out.rec)
+    recorder.start_chain(seed, [task] if task is not None else [], env)
+    recorder.start_subtask(0, task, instruction, agent)
+    result = run_subtask(env, agent, task, instruction, args.max_steps, on_step=recorder.on_step)
+    recorder.end_subtask(result)
+    outcome = (
+        "no success predicate (free-form instruction)" if task is None else ("success" if result.success else "failure")
+    )
+    print(f"{instruction!r}: {outcome} after {result.steps} steps, {agent.state.generations} goal images generated")
+    finish_output(out)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "rollout",
+        help="run the GR-MG agent on a task or instruction, streamed to Rerun",
+        description=_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--task", help="task name (`grmg tasks` lists them); its success predicate ends the run")
+    p.add_argument("--instruction", help="the text given to the agent (default: the task's first phrasing)")
+    p.add_argument("--variant", default="D", help="scene variant A-D (default D, the held-out one)")
+    p.add_argument("--seed", type=int, default=0, help="reset seed, and the seed of the diffusion noise (default 0)")
+    p.add_argument("--max-steps", type=int, default=150, help="control steps allowed (default 150 = 15 s)")
+    add_output_options(p)
+    add_agent_options(p)
+    p.set_defaults(func=_cmd_rollout)

@@ -1,0 +1,169 @@
+"""The closed-loop GR-MG agent: a goal generator and a policy behind the evaluation harness's
+:class:`grmg.sim.runner.Agent` interface (DESIGN.md, "Goal generator" and "Policy").
+
+Per subtask: the history is cleared and progress starts at 0; at step 0 and then every n steps the
+goal image is generated from the current static image, the instruction and the progress (the
+policy's latest prediction, floored to its bin by the goal generator's prompt), n < N so that a goal
+is replaced before the robot could have reached it; every step the policy sees the last h
+observations, the instruction and the latest goal, and returns a chunk of k actions and a progress
+value; the first action is executed (or, optionally, the temporal ensemble of the overlapping chunks).
+
+Ablations need no switch here: a no-progress goal generator builds its prompt without the progress
+sentence, a no-text policy ignores the instruction, and a policy without a goal input makes the agent
+skip goal generation altogether (no diffusion is paid for an input that is never read).
+
+The models are duck-typed (``Policy.act``, ``GoalGenerator.generate``/``prompts``), so this module
+needs neither torch nor the model packages; :mod:`grmg.rollout.factory` loads the checkpoints.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from grmg.images import resize_square
+from grmg.rollout.ensemble import TemporalEnsemble
+from grmg.sim.env import Observation, TabletopEnv
+from grmg.sim.tasks import Task
+
+
+class PolicyLike(Protocol):
+    config: object  # image_size, history, chunk, use_goal_image
+
+    def act(
+        self,
+        static_hist: np.ndarray,
+        wrist_hist: np.ndarray,
+        states_hist: np.ndarray,
+        instruction: str,
+        goal: np.ndarray,
+    ) -> tuple[np.ndarray, float]: ...
+
+
+class GoalGeneratorLike(Protocol):
+    config: object  # image_size, goal_offset, use_progress
+
+    def prompts(self, instructions: list[str], progress: list[float]) -> list[str]: ...
+
+    def generate(
+        self, image: np.ndarray, instruction: str, progress: float, seed: int | None = None, steps: int | None = None
+    ) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class GRMGSettings:
+    regenerate_every: int | None = None  # n; None: N - 1 (the authors' code: every 20 steps with N = 20-22)
+    temporal_ensemble: bool = False
+    ensemble_decay: float = 0.01  # ACT's m
+    sample_steps: int | None = None  # diffusion sampler steps; None: the goal generator's own
+    seed: int = 0  # diffusion noise derives from (seed, subtask, generation)
+
+    def to_json(self) -> dict:
+        return {
+            "regenerate_every": self.regenerate_every,
+            "temporal_ensemble": self.temporal_ensemble,
+            "ensemble_decay": self.ensemble_decay,
+            "sample_steps": self.sample_steps,
+            "seed": self.seed,
+        }
+
+
+def regeneration_interval(settings: GRMGSettings, goal_offset: int) -> int:
+    """n, checked against the goal generator's N (its goal offset in control steps)."""
+    n = settings.regenerate_every if settings.regenerate_every is not None else max(1, goal_offset - 1)
+    if n < 1 or (goal_offset > 1 and n >= goal_offset):
+        raise ValueError(
+            f"regenerate_every must be in 1..N-1 with N = {goal_offset} (the goal generator's goal offset), got {n}: "
+            "a goal N steps ahead has to be replaced before the robot can have reached it"
+        )
+    return n
+
+
+def generation_seed(seed: int, subtask: int, generation: int) -> int:
+    """Diffusion noise for one goal image, from where it sits in the run rather than from a stream
+    consumed across chains: a chain's goals are the same whichever worker process runs it."""
+    return int(np.random.SeedSequence([seed, subtask, generation]).generate_state(1)[0])
+
+
+@dataclass
+class AgentState:
+    """What the agent is doing, for loggers, viewers and tests (read after each ``act``)."""
+
+    subtask: int = -1  # index of the current subtask since the agent was made
+    instruction: str = ""
+    step: int = 0  # control steps taken in this subtask
+    goal: np.ndarray | None = None  # latest goal image (goal generator resolution); None without goal input
+    goal_step: int = -1  # subtask step at which it was generated
+    generations: int = 0  # goal images generated in this subtask
+    generated_now: bool = False  # whether the last act() generated a new goal
+    prompt: str = ""  # the goal generator prompt of the latest goal
+    prompt_progress: float = 0.0  # the progress that prompt was built from (floored to its bin there)
+    progress: float = 0.0  # the policy's latest predicted progress (0 before the first step)
+    chunk: np.ndarray | None = None  # the latest predicted (k, 7) chunk
+    action: np.ndarray | None = None  # the action executed at the latest step
+    total_generations: int = 0  # over every subtask
+    history: deque = field(default_factory=deque)  # (static, wrist, state) at the policy's resolution
+
+
+class GRMGAgent:
+    name = "grmg"
+
+    def __init__(
+        self, policy: PolicyLike, goalgen: GoalGeneratorLike | None, settings: GRMGSettings = GRMGSettings()
+    ) -> None:
+        self.policy, self.goalgen, self.settings = policy, goalgen, settings
+        pc = policy.config
+        self.uses_goal = bool(pc.use_goal_image)
+        if self.uses_goal and goalgen is None:
+            raise ValueError("this policy takes a goal image: the agent needs a goal generator")
+        self.goal_offset = int(goalgen.config.goal_offset[0]) if goalgen is not None else 0
+        self.interval = regeneration_interval(settings, self.goal_offset) if self.uses_goal else 0
+        self._blank_goal = np.zeros((pc.image_size, pc.image_size, 3), np.uint8)
+        self._ensemble = TemporalEnsemble(pc.chunk, settings.ensemble_decay) if settings.temporal_ensemble else None
+        self.state = AgentState(history=deque(maxlen=pc.history))
+
+    def start_task(self, task: Task | None, instruction: str, env: TabletopEnv | None = None) -> None:
+        """A new subtask: empty history, progress 0, a fresh goal at the first step."""
+        s = self.state
+        self.state = AgentState(
+            subtask=s.subtask + 1,
+            instruction=instruction,
+            total_generations=s.total_generations,
+            history=deque(maxlen=self.policy.config.history),
+        )
+        if self._ensemble is not None:
+            self._ensemble.reset()
+
+    def act(self, obs: Observation) -> np.ndarray:
+        s = self.state
+        if s.subtask < 0:
+            raise RuntimeError("GRMGAgent.act before start_task")
+        if "static" not in obs.images or "wrist" not in obs.images:
+            raise ValueError("the GR-MG agent needs rendered observations (EnvConfig(render=True))")
+        size = self.policy.config.image_size
+        s.history.append((resize_square(obs.images["static"], size), resize_square(obs.images["wrist"], size),
+                          obs.state_vector()))  # fmt: skip
+        s.generated_now = self.uses_goal and s.step % self.interval == 0
+        if s.generated_now:
+            self._generate(obs.images["static"])
+        static, wrist, states = (np.stack(x) for x in zip(*s.history, strict=True))
+        goal = s.goal if s.goal is not None else self._blank_goal
+        chunk, progress = self.policy.act(static, wrist, states, s.instruction, goal)
+        s.chunk, s.progress = chunk, float(progress)
+        s.action = self._ensemble.add(chunk) if self._ensemble is not None else np.asarray(chunk[0], dtype=float)
+        s.step += 1
+        return s.action
+
+    def _generate(self, static: np.ndarray) -> None:
+        s, gen = self.state, self.goalgen
+        assert gen is not None
+        image = resize_square(static, gen.config.image_size)
+        s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
+        seed = generation_seed(self.settings.seed, s.subtask, s.generations)
+        s.goal = gen.generate(image, s.instruction, s.progress, seed=seed, steps=self.settings.sample_steps)
+        s.goal_step = s.step
+        s.generations += 1
+        s.total_generations += 1
