@@ -12,15 +12,15 @@ Ablations need no switch here: a no-progress goal generator builds its prompt wi
 sentence, a no-text policy ignores the instruction, and a policy without a goal input makes the agent
 skip goal generation altogether (no diffusion is paid for an input that is never read).
 
-The models are duck-typed (``Policy.act``, ``GoalGenerator.generate``/``prompts``), so this module
-needs neither torch nor the model packages; :mod:`grmg.rollout.factory` loads the checkpoints.
+The models are passed in (this module needs neither torch nor the model packages at run time);
+:mod:`grmg.rollout.factory` loads them from checkpoints.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,28 +29,9 @@ from grmg.rollout.ensemble import TemporalEnsemble
 from grmg.sim.env import Observation, TabletopEnv
 from grmg.sim.tasks import Task
 
-
-class PolicyLike(Protocol):
-    config: object  # image_size, history, chunk, use_goal_image
-
-    def act(
-        self,
-        static_hist: np.ndarray,
-        wrist_hist: np.ndarray,
-        states_hist: np.ndarray,
-        instruction: str,
-        goal: np.ndarray,
-    ) -> tuple[np.ndarray, float]: ...
-
-
-class GoalGeneratorLike(Protocol):
-    config: object  # image_size, goal_offset, use_progress
-
-    def prompts(self, instructions: list[str], progress: list[float]) -> list[str]: ...
-
-    def generate(
-        self, image: np.ndarray, instruction: str, progress: float, seed: int | None = None, steps: int | None = None
-    ) -> np.ndarray: ...
+if TYPE_CHECKING:  # the models only as types: this module itself never imports torch
+    from grmg.goalgen import GoalGenerator
+    from grmg.policy import Policy
 
 
 @dataclass(frozen=True)
@@ -111,9 +92,7 @@ class AgentState:
 class GRMGAgent:
     name = "grmg"
 
-    def __init__(
-        self, policy: PolicyLike, goalgen: GoalGeneratorLike | None, settings: GRMGSettings = GRMGSettings()
-    ) -> None:
+    def __init__(self, policy: Policy, goalgen: GoalGenerator | None, settings: GRMGSettings = GRMGSettings()) -> None:
         self.policy, self.goalgen, self.settings = policy, goalgen, settings
         pc = policy.config
         self.uses_goal = bool(pc.use_goal_image)

@@ -25,6 +25,8 @@ class GRMGAgentFactory:
     device: str = "cpu"
     torch_threads: int | None = 1  # per process; None leaves torch's default
     name: ClassVar[str] = "grmg"
+    # What worker processes import before forking (grmg.rollout.parallel): the heavy part of loading.
+    preload_modules: ClassVar[tuple[str, ...]] = ("torch", "grmg.goalgen.generator", "grmg.policy", "grmg.text")
     _models: tuple[Any, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __getstate__(self) -> dict:

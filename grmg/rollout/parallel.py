@@ -1,9 +1,11 @@
 """Chains in parallel worker processes (``grmg eval --workers N``).
 
 Each worker builds one simulator and receives the agent factory once (a learned agent's factory then
-loads its models once in that worker), then runs whole chains by seed. Processes are *spawned*, not
-forked: a forked child would inherit the parent's torch thread pool and OpenGL context, neither of
-which survives a fork. Results come back as they finish; the caller orders them by seed.
+loads its models once in that worker), then runs whole chains by seed. Workers are not forked from
+the caller, whose torch thread pool and OpenGL contexts would not survive a fork, but from a clean
+fork server that has only imported the modules the factory names in ``preload_modules`` (torch,
+diffusers, the models): N workers then pay for one import of torch instead of N at once, which on
+two cores took 25 s instead of 10 s. Results come back as they finish; the caller orders them by seed.
 """
 
 from __future__ import annotations
@@ -50,7 +52,9 @@ def run_chains_in_workers(
     workers: int,
 ) -> Iterator[ChainResult]:
     """Yield each chain's result as soon as a worker finishes it (in completion order)."""
-    context = multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    # Only the first pool of a process starts the fork server; later preload lists are ignored (harmless).
+    context.set_forkserver_preload([__name__, *getattr(make_agent, "preload_modules", ())])
     initargs = (make_agent, config, instructions, max_steps, observer)
     with ProcessPoolExecutor(min(workers, len(seeds)) or 1, context, _init, initargs) as pool:
         futures = [pool.submit(_run, s) for s in seeds]

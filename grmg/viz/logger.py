@@ -14,6 +14,12 @@ import rerun as rr
 from grmg.viz.blueprint import ACTION, CAMERA, EVENTS, GOAL, INSTRUCTION, PROGRESS, TIMELINE, WORLD
 
 ACTION_NAMES = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
+# Progress series: predicted (rollouts), ground truth (episodes), the bin a goal prompt used (rollouts).
+PROGRESS_STYLE = {
+    "predicted": rr.SeriesLines(names=["predicted"], colors=[(230, 160, 30)]),
+    "true": rr.SeriesLines(names=["ground truth"], colors=[(60, 160, 230)]),
+    "prompt": rr.SeriesPoints(names=["goal prompt bin"], colors=[(200, 60, 200)], marker_sizes=[4.0]),
+}
 BLOCK_RGB = {"red": (220, 40, 40), "green": (40, 180, 60), "blue": (40, 80, 220)}
 JPEG_QUALITY = 90
 
@@ -28,10 +34,8 @@ class StepLogger:
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
         self._last_ee: np.ndarray | None = None
+        self._styled: set[str] = set()  # progress series whose style is logged (only those in use)
         rec.log(ACTION, rr.SeriesLines(names=list(ACTION_NAMES)), static=True)
-        rec.log(f"{PROGRESS}/predicted", rr.SeriesLines(names=["predicted"], colors=[(230, 160, 30)]), static=True)
-        rec.log(f"{PROGRESS}/true", rr.SeriesLines(names=["ground truth"], colors=[(60, 160, 230)]), static=True)
-        rec.log(f"{PROGRESS}/prompt", rr.SeriesPoints(names=["prompt bin"], colors=[(200, 60, 200)]), static=True)
 
     def set_step(self, step: int) -> None:
         self.rec.set_time(TIMELINE, sequence=step)
@@ -43,7 +47,12 @@ class StepLogger:
         self.rec.log(f"{GOAL}/{camera}", _image(image))
 
     def progress(self, value: float, kind: str = "predicted") -> None:
-        self.rec.log(f"{PROGRESS}/{kind}", rr.Scalars([float(value)]))
+        """``kind``: "predicted", "true" or "prompt" (see PROGRESS_STYLE)."""
+        path = f"{PROGRESS}/{kind}"
+        if kind not in self._styled:
+            self.rec.log(path, PROGRESS_STYLE[kind], static=True)
+            self._styled.add(kind)
+        self.rec.log(path, rr.Scalars([float(value)]))
 
     def action(self, action: np.ndarray) -> None:
         self.rec.log(ACTION, rr.Scalars(np.asarray(action, dtype=float)))
