@@ -60,7 +60,10 @@ def _cmd_workbench(args: argparse.Namespace) -> int:
         variant = get_variant(args.variant).name
     except ValueError as e:
         raise SystemExit(f"grmg workbench: {e}") from None
-    config = WorkbenchConfig(recordings=Path(args.recordings), host=args.host, port=args.port, variant=variant)
+    config = WorkbenchConfig(
+        recordings=Path(args.recordings), host=args.host, port=args.port, variant=variant, policy=args.policy,
+        goalgen=args.goalgen,
+    )  # fmt: skip
     try:
         bench = Workbench(config)
     except (PortInUseError, OSError) as e:  # a taken port; a recordings folder that cannot be made
@@ -81,7 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="the browser workbench: teleoperate, record, label, browse and import episodes",
         description="Start the workbench's web server and print its URL. In the browser: drag the gizmo to move "
         "the arm, Record / Save / Discard episodes with or without an instruction, replay, relabel and delete "
-        "them, and upload text-labelled videos. Ctrl+C stops it (a running recording is saved, marked interrupted).",
+        "them, upload text-labelled videos, and run a trained GR-MG agent (Run policy; Take over records a "
+        "correction). Ctrl+C stops it (a running recording is saved, marked interrupted).",
     )
     p.add_argument(
         "--recordings", default="recordings", help="episode folder to record into and browse (default recordings)"
@@ -89,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port to listen on (default 8080)")
     p.add_argument("--variant", default="A", help="scene variant A-D at start (default A; the app can change it)")
+    p.add_argument(
+        "--policy", default="runs/policy", help="the Run policy panel's policy checkpoint (default runs/policy)"
+    )
+    p.add_argument("--goalgen", default="runs/goalgen", help="... and goal generator checkpoint (default runs/goalgen)")
     p.set_defaults(func=_cmd_workbench)
 
     p = sub.add_parser("tasks", help="list the benchmark's tasks and their instructions")

@@ -94,11 +94,14 @@ def test_goal_regenerated_every_n_steps_from_the_fed_back_progress(models: TinyM
     assert agent.state.total_generations == math.ceil(steps / 3) + 1
 
 
-def test_default_n_is_below_the_goal_offset_and_bad_n_is_refused(models: TinyModels) -> None:
-    policy, gen, _ = load(models)
+def test_default_n_is_below_the_goal_offset_and_bad_n_is_refused(models: TinyModels, env) -> None:
+    policy, gen, spy = load(models)
+    fixed = GRMGAgent(policy, gen, GRMGSettings(regenerate_every=0))
+    records, _ = run(env, fixed, "open_drawer", steps=5)
+    assert [r["generated"] for r in records] == [True, False, False, False, False] and len(spy.prompts) == 1
     n_goal = gen.config.goal_offset[0]
     assert GRMGAgent(policy, gen).interval == n_goal - 1
-    for bad in (0, n_goal, n_goal + 5):
+    for bad in (-1, n_goal, n_goal + 5):
         with pytest.raises(ValueError, match=r"regenerate_every must be in 1\.\.N-1"):
             regeneration_interval(GRMGSettings(regenerate_every=bad), n_goal)
 

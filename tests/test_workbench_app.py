@@ -14,7 +14,7 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
-from workbench_helpers import start_workbench, wait_for
+from workbench_helpers import controlling_tab, running_workbench, wait_for
 
 from grmg.cli import main as cli_main
 from grmg.episodes import read_episode, read_meta
@@ -26,17 +26,14 @@ from workbench.wsclient import ScriptedTab
 
 @pytest.fixture
 def bench(tmp_path):
-    wb = start_workbench(tmp_path / "recordings")
-    yield wb
-    wb.stop()
+    with running_workbench(tmp_path / "recordings") as wb:
+        yield wb
 
 
 @pytest.fixture
 def tab(bench):
-    t = ScriptedTab(bench.server, keep_messages=True)
-    wait_for(lambda: bench.arbiter.holder == t.client_id, "the first tab to get control")
-    yield t
-    t.close()
+    with controlling_tab(bench) as t:
+        yield t
 
 
 def _drag_to(tab: ScriptedTab, bench, offset: np.ndarray, steps: int = 8) -> np.ndarray:

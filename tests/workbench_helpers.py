@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from workbench.app import Workbench
 from workbench.config import WorkbenchConfig
+from workbench.wsclient import ScriptedTab
 
 
 def wait_for(condition: Callable[[], object], what: str, timeout_s: float = 20.0) -> None:
@@ -20,5 +22,25 @@ def wait_for(condition: Callable[[], object], what: str, timeout_s: float = 20.0
         time.sleep(0.02)
 
 
-def start_workbench(folder: Path, seed: int = 5) -> Workbench:
-    return Workbench(WorkbenchConfig(recordings=folder, port=0, seed=seed)).start()
+def start_workbench(folder: Path, seed: int = 5, **config: object) -> Workbench:
+    return Workbench(WorkbenchConfig(recordings=folder, port=0, seed=seed, **config)).start()  # type: ignore[arg-type]
+
+
+@contextmanager
+def running_workbench(folder: Path, **config: object) -> Iterator[Workbench]:
+    bench = start_workbench(folder, **config)  # type: ignore[arg-type]
+    try:
+        yield bench
+    finally:
+        bench.stop()
+
+
+@contextmanager
+def controlling_tab(bench: Workbench) -> Iterator[ScriptedTab]:
+    """A scripted tab that is the first to connect, so it holds control."""
+    tab = ScriptedTab(bench.server, keep_messages=True)
+    try:
+        wait_for(lambda: bench.arbiter.holder == tab.client_id, "the first tab to get control")
+        yield tab
+    finally:
+        tab.close()

@@ -18,6 +18,7 @@ from workbench.cameras import CameraPanel
 from workbench.config import WorkbenchConfig
 from workbench.control import ControlArbiter
 from workbench.curation import CurationPanel
+from workbench.policy_panel import PolicyPanel
 from workbench.record_panel import RecordPanel
 from workbench.replay import ReplayPlayer
 from workbench.scene_view import SceneMirror
@@ -68,6 +69,8 @@ class Workbench:
             self.teleop = TeleopPanel(ui, session)
         with server.gui.add_folder("Record"):
             self.record = RecordPanel(ui, session)
+        with server.gui.add_folder("Run policy", expand_by_default=False):
+            self.policy = PolicyPanel(ui, session, self.teleop, self.record, self.config.policy, self.config.goalgen)
         self.player = ReplayPlayer(session, self.mirror, self.cameras)
         with server.gui.add_folder("Episodes", expand_by_default=False):
             self.browser = EpisodeBrowser(ui, self.player)
@@ -100,7 +103,8 @@ class Workbench:
             self.teleop.gizmo.visible = entry is None  # no teleop while a replay shows
 
     def _holder_left(self, client_id: int) -> None:
-        """The controlling tab closed: a running recording is saved, marked interrupted."""
+        """The controlling tab closed: a running policy stops, a running recording is saved, marked interrupted."""
+        self.policy.finish("stopped (the controlling tab closed)")
         if self.session.recorder.active:
             self.record.finish(interrupted=True)
 
@@ -119,6 +123,7 @@ class Workbench:
         if self._stopped.is_set():
             return
         self._stopped.set()
+        self.policy.finish("stopped (the workbench is shutting down)")
         self.loop.stop()
         if self.session.recorder.active:
             self.record.finish(interrupted=True)

@@ -12,12 +12,11 @@ from collections.abc import Callable
 import viser
 
 from grmg.episodes.labels import validate_label
-from workbench.labels import Label, resolve_label, suggestions
+from workbench.instruction_field import InstructionField
+from workbench.labels import Label, resolve_label
 from workbench.recording import SavedEpisode
 from workbench.session import Session
 from workbench.ui import Ui
-
-PICK = "(pick a suggestion)"
 
 
 def describe(saved: SavedEpisode) -> str:
@@ -38,12 +37,10 @@ class RecordPanel:
         self.save = gui.add_button("Save", color="green", icon=viser.Icon.DEVICE_FLOPPY, disabled=True)
         self.discard = gui.add_button("Discard", icon=viser.Icon.TRASH, disabled=True)
         self.counter = gui.add_markdown("Not recording.")
-        self.instruction = gui.add_text("Instruction", initial_value="", hint="What the episode shows; may stay empty")
-        self.suggest = gui.add_dropdown("Suggestions", (PICK, *suggestions()), initial_value=PICK)
+        field = InstructionField(ui, hint="What the episode shows; may stay empty")
+        self.instruction, self.suggest = field.text, field.suggest
         self.no_text = gui.add_checkbox("No text label", initial_value=False, hint="Save as a no_text episode")
-        arbiter.input(self.instruction)
         arbiter.input(self.no_text)
-        arbiter.input(self.suggest, self._suggested)
         self.record.on_click(arbiter.command(lambda _: self.start()))
         self.save.on_click(arbiter.command(lambda _: self.finish(interrupted=False)))
         self.discard.on_click(arbiter.command(lambda _: self.drop()))
@@ -52,11 +49,6 @@ class RecordPanel:
         no_text = self.no_text.value
         text = "" if no_text or not self.instruction.value.strip() else validate_label(self.instruction.value)
         return resolve_label(text, no_text)
-
-    def _suggested(self, choice: str) -> None:
-        if choice != PICK:
-            self.instruction.value = choice
-            self.suggest.value = PICK
 
     def start(self) -> None:
         episode = self.session.start_recording(self.label())

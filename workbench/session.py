@@ -5,6 +5,10 @@ logic is testable without a server. Every method takes the session's lock; the c
 it for one step (IK, physics, two camera renders, the frame written), so GUI callbacks from viser's
 thread pool never see a half-stepped simulator.
 
+An *autopilot* (the Run policy panel's agent) may replace the gizmo as the action source:
+``set_driver(act)`` makes every step execute ``act(observation)``; meanwhile the teleop target follows
+the arm, so that ``clear_driver`` (Stop, Take over) hands the gizmo over exactly where the arm is.
+
 The cameras render only inside :meth:`Session.step`, and a replaced simulator's renderer is closed
 there too: an EGL context belongs to the thread it was made current on, so everything that touches
 the renderer runs on the thread that steps (the control loop's, or a test's own).
@@ -56,6 +60,7 @@ class Session:
         # loop and must not wait for a control step's lock; the step reads it once.
         self.target: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
         self.gripper = 1.0
+        self.driver: Callable[[Observation], np.ndarray] | None = None  # an autopilot instead of the gizmo
         self.obs = self._reset(config.seed)
 
     def _make_env(self, variant: str) -> TabletopEnv:
@@ -102,7 +107,21 @@ class Session:
     def set_gripper(self, open_: bool) -> None:
         self.gripper = 1.0 if open_ else 0.0
 
+    def set_driver(self, act: Callable[[Observation], np.ndarray]) -> None:
+        """Let ``act(observation) -> action`` drive from the next step on (refused while recording or
+        replaying: a recorded episode's actions must come from the gizmo)."""
+        with self.lock:
+            self._refuse_while_busy("run a policy")
+            self.driver = act
+
+    def clear_driver(self) -> None:
+        """Back to the gizmo, whose target and gripper command are the arm's now (they followed the autopilot)."""
+        with self.lock:
+            self.driver = None
+
     def _refuse_while_busy(self, what: str) -> None:
+        if self.driver is not None:
+            raise RuntimeError(f"cannot {what} while a policy drives: stop it or take over first")
         if self.recorder.active:
             raise RuntimeError(f"cannot {what} while recording: save or discard the episode first")
         if self.paused:
@@ -117,6 +136,8 @@ class Session:
         with self.lock:
             if self.paused:
                 raise RuntimeError("cannot record while replaying an episode: go back to live first")
+            if self.driver is not None:
+                raise RuntimeError("cannot record while a policy drives: press Take over to record a correction")
             return self.recorder.start(label, self.variant, self.seed, self.env.world_state())
 
     def save_recording(self, label: Label, interrupted: bool = False) -> SavedEpisode | None:
@@ -138,13 +159,18 @@ class Session:
                 self._retired.pop().close()
             if not self.obs.images:  # nothing rendered since a reset
                 self.obs = replace(self.obs, images=self.env.render())
-            pos, rot = self.env.ee_pose()
-            target_pos, target_quat = self.target
-            action = teleop_action(pos, rot, target_pos, target_quat, self.gripper)
+            if self.driver is not None:
+                action = self.driver(self.obs)
+            else:
+                pos, rot = self.env.ee_pose()
+                target_pos, target_quat = self.target
+                action = teleop_action(pos, rot, target_pos, target_quat, self.gripper)
             if self.recorder.active:
                 self.recorder.add(self.obs, action)
             obs = self.env.step(action)
             self.obs = replace(obs, images=self.env.render())
+            if self.driver is not None:  # the gizmo's target follows, so a take-over starts where the arm is
+                self.target, self.gripper = (obs.ee_pos.copy(), obs.ee_quat.copy()), float(action[6] >= 0.5)
             data = self.env.data
             event = StepEvent(self.obs, data.xpos.copy(), data.xquat.copy(), self.env.light_on, started)
             for listener in self.step_listeners:

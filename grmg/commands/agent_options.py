@@ -16,7 +16,7 @@ def add_agent_options(p: argparse.ArgumentParser, goalgen_flag: bool = True) -> 
         "--regenerate-every",
         type=int,
         help="n: regenerate the goal image every n control steps, 1 <= n < N (default N-1; N is the goal "
-        "generator's goal offset, 7 steps = 0.7 s by default)",
+        "generator's goal offset, 7 steps = 0.7 s by default); 0: one goal per subtask, never regenerated",
     )
     g.add_argument("--ensemble", action="store_true", help="ACT-style temporal ensembling of overlapping chunks")
     g.add_argument("--ensemble-decay", type=float, default=0.01, help="ACT's m in exp(-m i) (default 0.01)")

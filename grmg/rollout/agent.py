@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # the models only as types: this module itself never imports 
 
 @dataclass(frozen=True)
 class GRMGSettings:
-    regenerate_every: int | None = None  # n; None: N - 1 (the authors' code: every 20 steps with N = 20-22)
+    regenerate_every: int | None = None  # n; None: N - 1 (the authors' code: every 20 steps with N = 20-22); 0: once
     temporal_ensemble: bool = False
     ensemble_decay: float = 0.01  # ACT's m
     sample_steps: int | None = None  # diffusion sampler steps; None: the goal generator's own
@@ -53,12 +53,15 @@ class GRMGSettings:
 
 
 def regeneration_interval(settings: GRMGSettings, goal_offset: int) -> int:
-    """n, checked against the goal generator's N (its goal offset in control steps)."""
+    """n, checked against the goal generator's N (its goal offset in control steps); 0 means one goal
+    per subtask, never regenerated (a fixed-goal baseline)."""
     n = settings.regenerate_every if settings.regenerate_every is not None else max(1, goal_offset - 1)
-    if n < 1 or (goal_offset > 1 and n >= goal_offset):
+    if n == 0:
+        return 0
+    if n < 0 or (goal_offset > 1 and n >= goal_offset):
         raise ValueError(
-            f"regenerate_every must be in 1..N-1 with N = {goal_offset} (the goal generator's goal offset), got {n}: "
-            "a goal N steps ahead has to be replaced before the robot can have reached it"
+            f"regenerate_every must be in 1..N-1 with N = {goal_offset} (the goal generator's goal offset), or 0 "
+            f"for one goal per subtask; got {n}: a goal N steps ahead has to be replaced before the robot reaches it"
         )
     return n
 
@@ -125,7 +128,7 @@ class GRMGAgent:
         size = self.policy.config.image_size
         s.history.append((resize_square(obs.images["static"], size), resize_square(obs.images["wrist"], size),
                           obs.state_vector()))  # fmt: skip
-        s.generated_now = self.uses_goal and s.step % self.interval == 0
+        s.generated_now = self.uses_goal and (s.step % self.interval == 0 if self.interval else s.step == 0)
         if s.generated_now:
             self._generate(obs.images["static"])
         static, wrist, states = (np.stack(x) for x in zip(*s.history, strict=True))

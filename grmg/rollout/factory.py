@@ -65,7 +65,7 @@ class GRMGAgentFactory:
         return {
             "policy": str(self.policy),
             "goalgen": str(self.goalgen) if goalgen is not None else None,
-            "regenerate_every": agent.interval or None,
+            "regenerate_every": agent.interval if agent.uses_goal else None,
             "goal_offset": agent.goal_offset or None,
             "temporal_ensemble": self.settings.temporal_ensemble,
             "ensemble_decay": self.settings.ensemble_decay if self.settings.temporal_ensemble else None,
