@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 import sys
 import urllib.request
@@ -181,6 +182,30 @@ def test_serve_opens_a_loopback_web_viewer() -> None:
     finally:
         viewer.close()
     assert viewer.process.poll() is not None
+
+
+def test_viz_serve_streams_until_ctrl_c(models: TinyModels) -> None:
+    path = sorted(models.data.glob("*.mcap"))[0]
+    cmd = [sys.executable, "-m", "grmg.cli", "viz", str(path), "--serve"]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=Path(__file__).parents[1]
+    )
+    try:
+        lines = []
+        while not (lines and lines[-1].startswith("serving")):
+            line = proc.stdout.readline()
+            assert line, f"grmg viz --serve ended early: {lines}"
+            lines.append(line.strip())
+        url = next(x for x in lines if x.startswith("Rerun web viewer: ")).split(": ", 1)[1]
+        assert url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def test_help_stays_free_of_torch_and_rerun() -> None:

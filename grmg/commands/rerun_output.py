@@ -35,5 +35,4 @@ def finish_output(out) -> None:
         out.finish()
         print(f"wrote {out.path}")
         return
-    print("serving; press Ctrl-C to stop", flush=True)
-    out.finish()
+    out.finish(serving_note="serving; press Ctrl-C to stop")

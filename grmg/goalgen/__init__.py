@@ -2,10 +2,26 @@
 
 ``GoalGenerator.from_checkpoint(path).generate(image, instruction, progress)`` is what the
 closed-loop agent and the evaluation use; ``GoalGenTask`` plugs the model into ``grmg.train``.
+
+The names below load on first use (PEP 562, as ``grmg.train`` does), so that reading the torch-free
+config (``grmg viz`` needs only the default goal offset N) does not import torch and diffusers.
 """
 
-from grmg.goalgen.config import CONFIGS, GoalGenConfig, get_config
-from grmg.goalgen.generator import GoalGenerator
-from grmg.goalgen.model import GoalDiffusion
+import importlib
+
+_EXPORTS = {
+    "CONFIGS": "grmg.goalgen.config",
+    "GoalGenConfig": "grmg.goalgen.config",
+    "get_config": "grmg.goalgen.config",
+    "GoalGenerator": "grmg.goalgen.generator",
+    "GoalDiffusion": "grmg.goalgen.model",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'grmg.goalgen' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)
+
 
 __all__ = ["CONFIGS", "GoalDiffusion", "GoalGenConfig", "GoalGenerator", "get_config"]

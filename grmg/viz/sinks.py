@@ -8,6 +8,7 @@ it. The web viewer is then at ``http://127.0.0.1:<web_port>``, already connected
 
 from __future__ import annotations
 
+import atexit
 import os
 import socket
 import subprocess
@@ -111,6 +112,7 @@ def serve_local(
     with os.fdopen(fd, "w") as out:
         process = subprocess.Popen([sys.executable, "-m", "rerun", *args], stdout=out, stderr=subprocess.STDOUT)
     viewer = LocalViewer(process, grpc_port, web_port)
+    atexit.register(viewer.close)  # never leave the server behind, even after an uncaught Ctrl-C
     try:
         _wait_for_port(grpc_port, process, log, startup_timeout)
         _wait_for_port(web_port, process, log, startup_timeout)
@@ -129,13 +131,17 @@ class Output:
     path: Path | None = None
     viewer: LocalViewer | None = None
 
-    def finish(self) -> None:
-        """Flush; a file is closed, a served recording stays up until Ctrl-C (or the server exits)."""
-        self.rec.flush()
+    def finish(self, serving_note: str = "") -> None:
+        """Flush; a file is closed, a served recording stays up until Ctrl-C (or the server exits).
+        ``serving_note`` is printed once the wait for Ctrl-C begins (inside it, so no Ctrl-C escapes)."""
         if self.viewer is None:
+            self.rec.flush()
             self.rec.disconnect()
             return
         try:
+            self.rec.flush()
+            if serving_note:
+                print(serving_note, flush=True)
             while self.viewer.process.poll() is None:
                 time.sleep(0.5)
         except KeyboardInterrupt:
