@@ -42,15 +42,6 @@ class GRMGSettings:
     sample_steps: int | None = None  # diffusion sampler steps; None: the goal generator's own
     seed: int = 0  # diffusion noise derives from (seed, subtask, generation)
 
-    def to_json(self) -> dict:
-        return {
-            "regenerate_every": self.regenerate_every,
-            "temporal_ensemble": self.temporal_ensemble,
-            "ensemble_decay": self.ensemble_decay,
-            "sample_steps": self.sample_steps,
-            "seed": self.seed,
-        }
-
 
 def regeneration_interval(settings: GRMGSettings, goal_offset: int) -> int:
     """n, checked against the goal generator's N (its goal offset in control steps); 0 means one goal
