@@ -59,7 +59,7 @@ def test_eval_grmg_json_unseen_instructions_rerun_and_workers(models: TinyModels
     override = {name: f"kindly {name.replace('_', ' ')}" for name in TASKS}
     (tmp_path / "unseen.json").write_text(json.dumps(override))
     base = ["eval", "--agent", "grmg", *agent_args(models), "--variant", "D", "--chains", "2", "--max-steps", "8",
-            "--regenerate-every", "3", "--instructions", str(tmp_path / "unseen.json"), "--json",
+            "--regenerate-every", "3", "--sample-steps", "2", "--instructions", str(tmp_path / "unseen.json"), "--json",
             "--quiet"]  # fmt: skip
     one = run_json(capsys, [*base, "--rerun", str(tmp_path / "one.rrd"), "--out", str(tmp_path / "one.json")])
     two = run_json(capsys, [*base, "--rerun", str(tmp_path / "two.rrd"), "--workers", "2"])
@@ -67,7 +67,7 @@ def test_eval_grmg_json_unseen_instructions_rerun_and_workers(models: TinyModels
     assert len(one["success_rates"]) == 5 and 0 <= one["avg_len"] <= 5 and one["per_task"]
     agent = one["settings"]["agent"]
     assert agent["policy"] == str(models.policy) and agent["regenerate_every"] == 3
-    assert agent["temporal_ensemble"] is False and agent["use_progress"] is True
+    assert agent["temporal_ensemble"] is False and agent["use_progress"] is True and agent["sample_steps"] == 2
     assert one["settings"]["instructions"] == override and one["settings"]["seed"] == 0
     full = json.loads((tmp_path / "one.json").read_text())
     subtasks = [s for r in full["results"] for s in r["subtasks"]]

@@ -5,13 +5,23 @@ from __future__ import annotations
 import argparse
 
 
-def add_agent_options(p: argparse.ArgumentParser, goalgen_flag: bool = True) -> None:
+def add_goalgen_options(g: argparse._ArgumentGroup) -> None:
+    """The goal generator's checkpoint and sampler overrides (`grmg eval` shares them with --goal-images)."""
+    g.add_argument("--goalgen", help="goal generator checkpoint or run folder (not needed by a --no-goal-image policy)")
+    g.add_argument("--sampler", choices=["ddim", "dpm"], help="override the goal generator's sampler")
+    g.add_argument("--sample-steps", type=int, help="override the goal generator's number of sampling steps")
+
+
+def sampling_overrides(args: argparse.Namespace) -> dict:
+    """--sampler / --sample-steps as ``GoalGenerator.from_checkpoint`` overrides (only those given)."""
+    return {k: v for k, v in (("sampler", args.sampler), ("sample_steps", args.sample_steps)) if v is not None}
+
+
+def add_agent_options(p: argparse.ArgumentParser, goalgen_options: bool = True) -> None:
     g = p.add_argument_group("GR-MG agent")
     g.add_argument("--policy", help="policy checkpoint folder or run folder (its newest checkpoint)")
-    if goalgen_flag:
-        g.add_argument(
-            "--goalgen", help="goal generator checkpoint or run folder (not needed by a --no-goal-image policy)"
-        )
+    if goalgen_options:
+        add_goalgen_options(g)
     g.add_argument(
         "--regenerate-every",
         type=int,
@@ -20,7 +30,6 @@ def add_agent_options(p: argparse.ArgumentParser, goalgen_flag: bool = True) -> 
     )
     g.add_argument("--ensemble", action="store_true", help="ACT-style temporal ensembling of overlapping chunks")
     g.add_argument("--ensemble-decay", type=float, default=0.01, help="ACT's m in exp(-m i) (default 0.01)")
-    g.add_argument("--sample-steps", type=int, help="diffusion sampler steps per goal (default: the checkpoint's)")
     g.add_argument(
         "--image-size",
         type=int,
@@ -42,11 +51,10 @@ def agent_factory(args: argparse.Namespace, command: str):
         regenerate_every=args.regenerate_every,
         temporal_ensemble=args.ensemble,
         ensemble_decay=args.ensemble_decay,
-        sample_steps=args.sample_steps,
         seed=args.seed,
     )
     threads = args.torch_threads if args.torch_threads and args.torch_threads > 0 else None
-    factory = GRMGAgentFactory(args.policy, args.goalgen, settings, device=args.device, torch_threads=threads)
+    factory = GRMGAgentFactory(args.policy, args.goalgen, settings, args.device, threads, sampling_overrides(args))
     try:
         factory(args.seed)  # loads the models; bad checkpoints or settings fail before any chain runs
     except (ValueError, FileNotFoundError) as e:

@@ -134,8 +134,15 @@ def _cmd_import_video(args: argparse.Namespace) -> int:
 
     try:
         path = import_video(
-            Path(args.file), args.text, Path(args.out), image_size=args.size, fps=args.fps, max_hz=args.max_hz,
-            task=args.task, variant=args.variant, progress=not args.quiet,
+            Path(args.file),
+            args.text,
+            Path(args.out),
+            image_size=args.size,
+            fps=args.fps,
+            max_hz=args.max_hz,
+            task=args.task,
+            variant=args.variant,
+            progress=not args.quiet,
         )
     except USER_ERRORS as e:
         raise _fail("import-video", e) from None

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from grmg.commands.agent_options import add_agent_options, agent_factory
+from grmg.commands.agent_options import add_agent_options, add_goalgen_options, agent_factory, sampling_overrides
 
 
 def _make_agent_factory(args: argparse.Namespace):
@@ -86,8 +86,7 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
     from grmg.rollout.goal_eval import GoalEvalSettings, evaluate_goal_images
 
     try:
-        overrides = {"sampler": args.sampler, "sample_steps": args.sample_steps}
-        generator = GoalGenerator.from_checkpoint(args.goalgen, **{k: v for k, v in overrides.items() if v is not None})
+        generator = GoalGenerator.from_checkpoint(args.goalgen, **sampling_overrides(args))
         settings = GoalEvalSettings(samples=args.samples, split=args.split, seed=args.seed)
         scores = evaluate_goal_images(generator, args.data, settings, progress=not args.quiet)
     except (ValueError, FileNotFoundError) as e:
@@ -144,13 +143,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rerun", metavar="OUT.rrd", help="also record every chain to this Rerun file (one recording per chain)"
     )
-    add_agent_options(p, goalgen_flag=False)
+    add_agent_options(p, goalgen_options=False)
     g = p.add_argument_group("goal images (the paper's Table II)")
     g.add_argument("--goal-images", action="store_true", help="score a goal generator instead of running chains")
-    g.add_argument("--goalgen", help="goal generator checkpoint or run folder (also the GR-MG agent's)")
+    add_goalgen_options(g)  # --goalgen, --sampler, --sample-steps: also the GR-MG agent's
     g.add_argument("--data", help="recordings folder whose held-out episodes supply the true goal frames")
     g.add_argument("--samples", type=int, default=200, help="frames to generate goals for (default 200)")
     g.add_argument("--split", default="heldout", choices=["heldout", "train", "all"], help="which episodes")
-    g.add_argument("--sampler", choices=["ddim", "dpm"], help="override the checkpoint's sampler")
-    g.add_argument("--sample-steps", type=int, help="override the checkpoint's number of sampling steps")
     p.set_defaults(func=_cmd_eval)

@@ -39,7 +39,6 @@ class GRMGSettings:
     regenerate_every: int | None = None  # n; None: N - 1 (the authors' code: every 20 steps with N = 20-22); 0: once
     temporal_ensemble: bool = False
     ensemble_decay: float = 0.01  # ACT's m
-    sample_steps: int | None = None  # diffusion sampler steps; None: the goal generator's own
     seed: int = 0  # diffusion noise derives from (seed, subtask, generation)
 
 
@@ -136,7 +135,7 @@ class GRMGAgent:
         image = resize_square(static, gen.config.image_size)
         s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
         seed = generation_seed(self.settings.seed, s.subtask, s.generations)
-        s.goal = gen.generate(image, s.instruction, s.progress, seed=seed, steps=self.settings.sample_steps)
+        s.goal = gen.generate(image, s.instruction, s.progress, seed=seed)
         s.goal_step = s.step
         s.generations += 1
         s.total_generations += 1

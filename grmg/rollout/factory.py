@@ -24,6 +24,7 @@ class GRMGAgentFactory:
     settings: GRMGSettings = field(default_factory=GRMGSettings)
     device: str = "cpu"
     torch_threads: int | None = 1  # per process; None leaves torch's default
+    sampling: dict = field(default_factory=dict)  # goal generator sampler overrides (sampler, sample_steps, ...)
     name: ClassVar[str] = "grmg"
     # What worker processes import before forking (grmg.rollout.parallel): the heavy part of loading.
     preload_modules: ClassVar[tuple[str, ...]] = ("torch", "grmg.goalgen.generator", "grmg.policy", "grmg.text")
@@ -48,7 +49,7 @@ class GRMGAgentFactory:
             if policy.config.use_goal_image:
                 if self.goalgen is None:
                     raise ValueError(f"{self.policy}: this policy takes a goal image; give a goal generator checkpoint")
-                goalgen = GoalGenerator.from_checkpoint(self.goalgen, device=self.device)
+                goalgen = GoalGenerator.from_checkpoint(self.goalgen, device=self.device, **self.sampling)
                 regeneration_interval(self.settings, goalgen.config.goal_offset[0])  # fail before any chain runs
             self._models = (policy, goalgen)
         return self._models
@@ -69,7 +70,8 @@ class GRMGAgentFactory:
             "goal_offset": agent.goal_offset or None,
             "temporal_ensemble": self.settings.temporal_ensemble,
             "ensemble_decay": self.settings.ensemble_decay if self.settings.temporal_ensemble else None,
-            "sample_steps": (self.settings.sample_steps or goalgen.config.sample_steps) if goalgen else None,
+            "sampler": goalgen.config.sampler if goalgen is not None else None,
+            "sample_steps": goalgen.config.sample_steps if goalgen is not None else None,
             "use_progress": goalgen.config.use_progress if goalgen is not None else None,
             "use_text": pc.use_text,
             "use_goal_image": pc.use_goal_image,
