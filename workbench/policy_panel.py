@@ -117,7 +117,13 @@ class PolicyPanel:
 
     # ------------------------------------------------------------------ the control step
     def _act(self, obs: Observation) -> np.ndarray:
-        return self.agent.act(obs)  # type: ignore[union-attr]  # runs inside Session.step, agent set
+        """The autopilot (inside Session.step). A failing model stops the agent, not the control loop:
+        the arm holds still for this step and the gizmo takes over."""
+        try:
+            return self.agent.act(obs)  # type: ignore[union-attr]
+        except Exception as e:  # any model error; the live scene must go on
+            self.finish(f"failed ({type(e).__name__}: {e})")
+            return np.array([0, 0, 0, 0, 0, 0, self.session.gripper], dtype=float)
 
     def _stepped(self, event: StepEvent) -> None:
         agent = self.agent
