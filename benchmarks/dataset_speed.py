@@ -12,17 +12,15 @@ like with like. Writes benchmarks/results/dataset_speed.{md,json}.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from report import markdown_table, save
 
 from grmg.data import GoalGenDataConfig, GoalGenDataset, PolicyDataConfig, PolicyDataset
 from grmg.datagen import GenerateConfig, generate
-
-RESULTS = Path(__file__).parent / "results"
 
 
 def rate(dataset, samples: int, seed: int = 0) -> float:
@@ -69,23 +67,15 @@ def main() -> None:
             data = Path(tmp)
             generate(GenerateConfig(data, args.episodes))
         rows = measure(data, args.image_size, args.samples)
-    lines = [
-        f"# Dataset samples/s, JPEG decoding vs frame cache ({args.image_size} px, {args.samples} random samples)\n",
-        "| dataset | samples | no cache /s | cache /s | speedup | cache build s |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, r in rows.items():
-        lines.append(
-            f"| {name} | {r['samples_in_dataset']} | {r['no_cache_per_s']:.0f} | {r['cache_per_s']:.0f} | "
-            f"{r['speedup']:.1f}x | {r['cache_build_s']:.2f} |"
-        )
-    md = "\n".join(lines) + "\n"
-    print(md)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "dataset_speed.md").write_text(md)
+    table = [
+        [name, str(r["samples_in_dataset"]), f"{r['no_cache_per_s']:.0f}", f"{r['cache_per_s']:.0f}",
+         f"{r['speedup']:.1f}x", f"{r['cache_build_s']:.2f}"]
+        for name, r in rows.items()
+    ]  # fmt: skip
+    title = f"Dataset samples/s, JPEG decoding vs frame cache ({args.image_size} px, {args.samples} random samples)"
+    headers = ["dataset", "samples", "no cache /s", "cache /s", "speedup", "cache build s"]
     settings = vars(args) | {"data": str(args.data)}
-    (RESULTS / "dataset_speed.json").write_text(json.dumps({"settings": settings, "rows": rows}, indent=1))
-
+    save("dataset_speed", markdown_table(title, headers, table), {"settings": settings, "rows": rows})
 
 if __name__ == "__main__":
     main()

@@ -11,18 +11,15 @@ batch of 8 (per-image time reported). Writes benchmarks/results/goalgen_speed.{m
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
+from report import markdown_table, save
 
 from grmg.goalgen import GoalDiffusion, GoalGenerator, get_config
 from grmg.goalgen.model import diffusion_loss, noise_scheduler
 from grmg.text import get_text_encoder
-
-RESULTS = Path(__file__).parent / "results"
 
 
 def train_rate(name: str, batch: int, steps: int) -> float:
@@ -82,22 +79,14 @@ def main() -> None:
             "ms_per_goal_batch8": generate_ms(name, 8, 1),
         }
         print(name, rows[name], flush=True)
-    lines = [
-        f"# Goal generator speed (CPU, {args.threads} threads)\n",
-        "| config | px | params (M) | train samples/s (batch) | sampler | ms/goal, batch 1 | ms/goal, batch 8 |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for name, r in rows.items():
-        lines.append(
-            f"| {name} | {r['image_size']} | {r['params_m']:.2f} | {r['train_samples_per_s']:.1f} "
-            f"({r['train_batch']}) | {r['sampler']} | {r['ms_per_goal_batch1']:.0f} | {r['ms_per_goal_batch8']:.0f} |"
-        )
-    md = "\n".join(lines) + "\n"
-    print(md)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "goalgen_speed.md").write_text(md)
-    (RESULTS / "goalgen_speed.json").write_text(json.dumps({"settings": vars(args), "rows": rows}, indent=1))
-
+    table = [
+        [name, str(r["image_size"]), f"{r['params_m']:.2f}", f"{r['train_samples_per_s']:.1f} ({r['train_batch']})",
+         r["sampler"], f"{r['ms_per_goal_batch1']:.0f}", f"{r['ms_per_goal_batch8']:.0f}"]
+        for name, r in rows.items()
+    ]  # fmt: skip
+    headers = ["config", "px", "params (M)", "train samples/s (batch)", "sampler", "ms/goal, batch 1", "ms/goal, b8"]
+    md = markdown_table(f"Goal generator speed (CPU, {args.threads} threads)", headers, table)
+    save("goalgen_speed", md, {"settings": vars(args), "rows": rows})
 
 if __name__ == "__main__":
     main()

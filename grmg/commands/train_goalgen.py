@@ -9,10 +9,10 @@ from pathlib import Path
 def _run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from grmg.commands.fit import fit_or_exit
     from grmg.data import Selection
     from grmg.goalgen.config import get_config
     from grmg.goalgen.train_task import TRAIN_PRESETS, GoalGenTask
-    from grmg.train import Trainer
     from grmg.train.flags import config_from_args
 
     data = Path(args.data)
@@ -27,10 +27,7 @@ def _run(args: argparse.Namespace) -> int:
         raise SystemExit(f"grmg train goalgen: {e}") from None
     cache = None if args.no_cache else Path(args.cache or data / ".cache" / "frames")
     task = GoalGenTask(data, config, selection, cache, seed=train_config.seed)
-    try:
-        result = Trainer(task, train_config, args.out, progress=not args.quiet).fit(resume=args.resume)
-    except (ValueError, FileExistsError, FileNotFoundError) as e:
-        raise SystemExit(f"grmg train goalgen: {e}") from None
+    result = fit_or_exit("grmg train goalgen", task, train_config, args.out, args.resume, args.quiet)
     if result.rank == 0:
         print(f"trained to step {result.step}; checkpoint {result.checkpoint}")
     return 0

@@ -45,8 +45,8 @@ def _names(text: str | None) -> tuple[str, ...] | None:
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from grmg.commands.fit import fit_or_exit
     from grmg.policy.config import get_config
-    from grmg.train import Trainer
     from grmg.train.policy_task import TRAIN_DEFAULTS, PolicyTask
 
     try:
@@ -66,10 +66,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
         raise SystemExit(f"grmg train policy: {e}") from None
     if not args.data.is_dir():
         raise SystemExit(f"grmg train policy: --data {args.data} is not a folder")
-    try:
-        result = Trainer(task, train, args.out, progress=not args.quiet).fit(resume=args.resume)
-    except (FileExistsError, FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"grmg train policy: {e}") from None
+    result = fit_or_exit("grmg train policy", task, train, args.out, args.resume, args.quiet)
     if result.rank == 0:
         print(f"trained the policy ({args.config}, {args.stage}) to step {result.step}; checkpoint {result.checkpoint}")
     return 0

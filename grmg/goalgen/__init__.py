@@ -7,7 +7,7 @@ The names below load on first use (PEP 562, as ``grmg.train`` does), so that rea
 config (``grmg viz`` needs only the default goal offset N) does not import torch and diffusers.
 """
 
-import importlib
+from grmg.lazy import lazy_exports
 
 _EXPORTS = {
     "CONFIGS": "grmg.goalgen.config",
@@ -17,11 +17,7 @@ _EXPORTS = {
     "GoalDiffusion": "grmg.goalgen.model",
 }
 
-
-def __getattr__(name: str) -> object:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'grmg.goalgen' has no attribute {name!r}")
-    return getattr(importlib.import_module(_EXPORTS[name]), name)
+__getattr__ = lazy_exports("grmg.goalgen", _EXPORTS)
 
 
 __all__ = ["CONFIGS", "GoalDiffusion", "GoalGenConfig", "GoalGenerator", "get_config"]

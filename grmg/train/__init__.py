@@ -9,7 +9,7 @@ The names below load on first use (PEP 562), so that importing a torch-free subm
 `grmg.train.flags` (the CLI does, to build its parser) does not import torch.
 """
 
-import importlib
+from grmg.lazy import lazy_exports
 
 _EXPORTS = {
     "EMA": "grmg.train.ema",
@@ -23,11 +23,7 @@ _EXPORTS = {
     "save_model_checkpoint": "grmg.train.checkpoint",
 }
 
-
-def __getattr__(name: str) -> object:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'grmg.train' has no attribute {name!r}")
-    return getattr(importlib.import_module(_EXPORTS[name]), name)
+__getattr__ = lazy_exports("grmg.train", _EXPORTS)
 
 
 __all__ = [
