@@ -9,7 +9,9 @@ it. The web viewer is then at ``http://127.0.0.1:<web_port>``, already connected
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -92,13 +94,19 @@ class LocalViewer:
         return f"http://{HOST}:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
 
     def close(self) -> None:
+        """Stop the whole process group: ``python -m rerun`` runs the viewer binary as a child, which
+        outlives a terminated parent (an orphaned server was found after a test run)."""
         if self.process.poll() is None:
-            self.process.terminate()
             try:
+                os.killpg(self.process.pid, signal.SIGTERM)
                 self.process.wait(5)
             except subprocess.TimeoutExpired:
-                self.process.kill()
+                os.killpg(self.process.pid, signal.SIGKILL)
                 self.process.wait()
+            except ProcessLookupError:
+                pass
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.process.pid, signal.SIGTERM)  # a child left after the parent exited
 
 
 def serve_local(
@@ -110,7 +118,9 @@ def serve_local(
     log = Path(name)
     args = ["--serve-web", "--bind", HOST, "--port", str(grpc_port), "--web-viewer-port", str(web_port)]
     with os.fdopen(fd, "w") as out:
-        process = subprocess.Popen([sys.executable, "-m", "rerun", *args], stdout=out, stderr=subprocess.STDOUT)
+        process = subprocess.Popen(
+            [sys.executable, "-m", "rerun", *args], stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+        )
     viewer = LocalViewer(process, grpc_port, web_port)
     atexit.register(viewer.close)  # never leave the server behind, even after an uncaught Ctrl-C
     try:
