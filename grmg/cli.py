@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from grmg.commands import data, train
+from grmg.commands import data, evaluate, rollout, train, viz
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
 
@@ -26,46 +26,6 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
     print(f"{len(TASKS)} tasks (name: training instructions)")
     for t in TASKS.values():
         print(f"  {t.name:30s} {' | '.join(t.instructions)}")
-    return 0
-
-
-def _make_agent_factory(name: str):
-    if name == "expert":
-        from grmg.sim.expert import ExpertAgent
-
-        return ExpertAgent
-    if name == "random":
-        from grmg.rollout.agents import RandomAgent
-
-        return RandomAgent
-    raise SystemExit(f"grmg eval: unknown agent {name!r} (choose expert or random)")
-
-
-def _cmd_eval(args: argparse.Namespace) -> int:
-    from grmg.rollout.chains import evaluate
-    from grmg.sim.variants import get_variant
-
-    try:
-        get_variant(args.variant)
-    except ValueError as e:
-        raise SystemExit(f"grmg eval: {e}") from None
-    if args.chains < 1:
-        raise SystemExit(f"grmg eval: --chains must be at least 1, got {args.chains}")
-    report = evaluate(
-        _make_agent_factory(args.agent),
-        variant=args.variant.upper(),
-        chains=args.chains,
-        seed=args.seed,
-        max_steps=args.max_steps,
-        progress=not args.quiet,
-    )
-    data = report.to_json()
-    if args.out:
-        Path(args.out).write_text(json.dumps(data, indent=1))
-    if args.json:
-        print(json.dumps({k: v for k, v in data.items() if k != "results"}, indent=1))
-    else:
-        print(report.table())
     return 0
 
 
@@ -90,14 +50,25 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_workbench(args: argparse.Namespace) -> int:
-    print(
-        "The browser workbench (viser teleoperation, recording and labelling) is not built yet: it is\n"
-        "issue #4 and needs the episode store (#3). What exists today is the simulated benchmark.\n"
-        "Rendering the default scene headless instead, so you can see what the workbench will drive:"
-    )
-    args.variant, args.seed = args.variant or "A", 0
-    _cmd_render(args)
-    print("Try also: grmg tasks | grmg eval --agent expert --variant D --chains 20")
+    # The CLI entry point is the one place grmg reaches into the workbench package (never the library).
+    from grmg.sim.variants import get_variant
+    from workbench.app import Workbench
+    from workbench.config import WorkbenchConfig
+    from workbench.server import PortInUseError
+
+    try:
+        variant = get_variant(args.variant).name
+    except ValueError as e:
+        raise SystemExit(f"grmg workbench: {e}") from None
+    config = WorkbenchConfig(
+        recordings=Path(args.recordings), host=args.host, port=args.port, variant=variant, policy=args.policy,
+        goalgen=args.goalgen,
+    )  # fmt: skip
+    try:
+        bench = Workbench(config)
+    except (PortInUseError, OSError) as e:  # a taken port; a recordings folder that cannot be made
+        raise SystemExit(f"grmg workbench: {e}") from None
+    bench.serve()
     return 0
 
 
@@ -108,34 +79,35 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("workbench", help="the browser workbench (not built yet: renders the scene instead)")
-    p.add_argument("--variant", default="A", help="scene variant A-D (default A)")
-    p.add_argument("--out", default="grmg-preview", help="folder for the rendered camera images")
-    p.add_argument("--size", type=int, default=256, help="image size in pixels")
+    p = sub.add_parser(
+        "workbench",
+        help="the browser workbench: teleoperate, record, label, browse and import episodes",
+        description="Start the workbench's web server and print its URL. In the browser: drag the gizmo to move "
+        "the arm, Record / Save / Discard episodes with or without an instruction, replay, relabel and delete "
+        "them, upload text-labelled videos, and run a trained GR-MG agent (Run policy; Take over records a "
+        "correction). Ctrl+C stops it (a running recording is saved, marked interrupted).",
+    )
+    p.add_argument(
+        "--recordings", default="recordings", help="episode folder to record into and browse (default recordings)"
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="port to listen on (default 8080)")
+    p.add_argument("--variant", default="A", help="scene variant A-D at start (default A; the app can change it)")
+    p.add_argument(
+        "--policy", default="runs/policy", help="the Run policy panel's policy checkpoint (default runs/policy)"
+    )
+    p.add_argument("--goalgen", default="runs/goalgen", help="... and goal generator checkpoint (default runs/goalgen)")
     p.set_defaults(func=_cmd_workbench)
 
     p = sub.add_parser("tasks", help="list the benchmark's tasks and their instructions")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=_cmd_tasks)
 
-    p = sub.add_parser(
-        "eval",
-        help="CALVIN-style chain evaluation of an agent",
-        description="Run an agent through chains of 5 feasible tasks (each given only after the previous "
-        "succeeded) and report the success rate of 1..5 tasks in a row and the average length.",
-    )
-    p.add_argument("--agent", default="expert", choices=["expert", "random"], help="which agent to evaluate")
-    p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
-    p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")
-    p.add_argument("--max-steps", type=int, default=150, help="control steps allowed per subtask (default 150 = 15 s)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
-    p.add_argument("--out", help="also write the full report with every chain to this JSON file")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_eval)
-
+    evaluate.register(sub)
     data.register(sub)
     train.register(sub)
+    rollout.register(sub)
+    viz.register(sub)
 
     p = sub.add_parser("render", help="render the static and wrist cameras of a scene variant to PNG")
     p.add_argument("--variant", default="all", help="A-D or all (default all)")

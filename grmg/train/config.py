@@ -9,8 +9,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 from grmg.jsonconfig import JsonConfig
 
@@ -67,6 +69,7 @@ class TrainConfig(JsonConfig):
     def resolve_device(self, local_rank: int | None = None) -> torch.device:
         """The device this process trains on. Under DDP (local_rank given) a cuda run uses the rank's own
         GPU whatever index `device` names, since torchrun gives every process the same arguments."""
+        import torch  # here, not at the top: the CLI builds its flags from this module without torch
         if self.device == "auto":
             device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
         else:
