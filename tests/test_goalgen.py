@@ -16,7 +16,7 @@ import rerun.chunk
 import torch
 
 from grmg.cli import main
-from grmg.data import GoalGenDataConfig, GoalGenDataset
+from grmg.data import GoalGenDataConfig, GoalGenDataset, Selection, is_held_out, select_episodes
 from grmg.datagen import GenerateConfig, generate
 from grmg.goalgen import GoalGenerator, get_config
 from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, sample_goals, to_unit
@@ -155,3 +155,10 @@ def test_cli_trains_and_evaluates(data: Path, tmp_path: Path, capsys: pytest.Cap
     assert report["settings"]["use_progress"] is False
     with pytest.raises(SystemExit, match="needs --goalgen"):
         main(["eval", "--goal-images", "--data", str(data)])
+
+
+def test_training_uses_every_episode_when_all_fall_on_the_held_out_side(data: Path) -> None:
+    task = GoalGenTask(data, get_config("tiny"), Selection(holdout=0.999))
+    ids = sorted(m.id for _, m in select_episodes(data).episodes)
+    train_side = [i for i in ids if not is_held_out(i, 0.999)]
+    assert sorted({e.meta.id for e in task.dataset().episodes}) == (train_side or ids)

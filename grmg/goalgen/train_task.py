@@ -60,6 +60,11 @@ class GoalGenTask(TrainTask):
 
     def dataset(self) -> GoalGenDataset:
         ds = self._dataset("train")
+        if len(ds) == 0:
+            # A handful of episodes can all hash to the held-out side: train on them rather than fail.
+            ds = self._dataset("all")
+            if len(ds):
+                print(f"all {len(ds.episodes)} episodes with text fell on the held-out side; training on all of them")
         for path, reason in ds.skipped:
             print(f"skipping unreadable episode {path}: {reason}")
         if len(ds) == 0:
