@@ -232,7 +232,10 @@ def test_upload_video_becomes_a_no_action_episode(bench, tab, tmp_path):
     for i in range(12):
         writer.write(np.full((120, 160, 3), 20 * i, np.uint8))
     writer.release()
+    tab.keep_messages = True
     tab.upload(bench.upload.button, "my clip.mp4", video.read_bytes())  # no instruction yet: refused
+    # Wait for the refusal's notification before typing: the upload is handled on another thread.
+    wait_for(lambda: any("instruction first" in str(m) for m in tab.messages), "the refusal")
     tab.set_value(bench.upload.text, "open the drawer")
     wait_for(lambda: bench.upload.text.value == "open the drawer", "the video instruction")
     assert not _episodes(bench)
