@@ -10,7 +10,7 @@ def _run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from grmg.commands.fit import fit_or_exit
-    from grmg.data import Selection
+    from grmg.data import Selection, default_cache_dir
     from grmg.goalgen.config import get_config
     from grmg.goalgen.train_task import TRAIN_PRESETS, GoalGenTask
     from grmg.train.flags import config_from_args
@@ -25,7 +25,7 @@ def _run(args: argparse.Namespace) -> int:
         train_config = config_from_args(args, replace(TRAIN_PRESETS[args.config]))
     except ValueError as e:
         raise SystemExit(f"grmg train goalgen: {e}") from None
-    cache = None if args.no_cache else Path(args.cache or data / ".cache" / "frames")
+    cache = None if args.no_cache else Path(args.cache or default_cache_dir(data))
     task = GoalGenTask(data, config, selection, cache, seed=train_config.seed)
     result = fit_or_exit("grmg train goalgen", task, train_config, args.out, args.resume, args.quiet)
     if result.rank == 0:

@@ -46,6 +46,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     import dataclasses
 
     from grmg.commands.fit import fit_or_exit
+    from grmg.data import default_cache_dir
     from grmg.policy.config import get_config
     from grmg.train.policy_task import TRAIN_DEFAULTS, PolicyTask
 
@@ -60,7 +61,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
             fraction=args.fraction,
             variants=_names(args.variants),
             init=args.init,
-            cache_dir=args.cache or args.out / "frame_cache",
+            cache_dir=args.cache or default_cache_dir(args.data),
         )
     except (TypeError, ValueError) as e:
         raise SystemExit(f"grmg train policy: {e}") from None
@@ -88,7 +89,7 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--variants", metavar="A,B,C", help="scene variants to train on (default: all in the folder)")
     p.add_argument("--no-text", action="store_true", help="ablation: goal image only, the text is never seen")
     p.add_argument("--no-goal-image", action="store_true", help="ablation: text only (GR-1-like)")
-    p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default OUT/frame_cache)")
+    p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default DATA/.cache/frames)")
     p.add_argument("--resume", action="store_true", help="continue the run folder's newest checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     for name, kind, what in _TRAIN_FLAGS:

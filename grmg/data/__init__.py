@@ -4,7 +4,7 @@
 (every episode with actions). Both take a ``Selection`` (annotation, variant, task, fraction).
 """
 
-from grmg.data.frames import EpisodeData, FrameCache, load_episodes
+from grmg.data.frames import EpisodeData, FrameCache, default_cache_dir, load_episodes
 from grmg.data.goalgen_dataset import GoalGenDataConfig, GoalGenDataset
 from grmg.data.policy_dataset import PolicyDataConfig, PolicyDataset
 from grmg.data.selection import WITH_ACTIONS, WITH_TEXT, Selection, is_held_out, select_episodes
@@ -19,6 +19,7 @@ __all__ = [
     "PolicyDataConfig",
     "PolicyDataset",
     "Selection",
+    "default_cache_dir",
     "is_held_out",
     "load_episodes",
     "select_episodes",

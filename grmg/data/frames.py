@@ -68,6 +68,13 @@ class EpisodeData:
     frames: FrameStore
 
 
+def default_cache_dir(recordings: str | Path) -> Path:
+    """Where training commands keep a folder's frame cache unless told otherwise: beside the episodes,
+    so every run on that folder (goal generator, policy pretrain and finetune) decodes each frame once.
+    The folder is a hidden subfolder, which episode listings never read."""
+    return Path(recordings) / ".cache" / "frames"
+
+
 def cache_key(meta: EpisodeMeta, length: int, size: int) -> str:
     digest = hashlib.sha1(f"{meta.id}|{meta.created}|{length}".encode()).hexdigest()[:12]
     return f"{meta.id}-{digest}-{size}px"
