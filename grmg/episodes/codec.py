@@ -97,13 +97,6 @@ def encode_step(
     return out
 
 
-def decode_image(data: bytes) -> tuple[str, np.ndarray]:
-    msg = CompressedImage.FromString(data)
-    if msg.format.lower() not in ("jpeg", "jpg"):
-        raise ValueError(f"unsupported image format {msg.format!r}")
-    return msg.frame_id, decode_jpeg(msg.data)
-
-
 def decode_pose(data: bytes) -> np.ndarray:
     """-> (7,) float64: x, y, z, qw, qx, qy, qz (the same quaternion order as the state)."""
     pose = PoseInFrame.FromString(data).pose
