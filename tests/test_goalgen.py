@@ -75,9 +75,24 @@ def test_dual_guidance_is_one_forward_pass_per_step() -> None:
     assert batches == [6] * cfg.sample_steps  # (text+image, image only, neither) x batch 2, once per step
 
 
-def test_tiny_model_overfits_a_few_samples(data: Path) -> None:
+def test_change_target_starts_from_the_current_frame() -> None:
+    """A "change"-target model whose output is zero (nothing learnt) returns the current frame exactly;
+    the original "image"/"epsilon" parameterisation returns whatever the noise becomes instead."""
+    text = get_text_encoder("cpu")
+    emb, null = text.encode(["open the drawer"]), text.encode([""])
+    image = torch.rand(1, 3, 16, 16, generator=torch.Generator().manual_seed(1)) * 2 - 1
+    for params, returns_image in (({}, True), ({"target": "image", "prediction": "epsilon"}, False)):
+        model = GoalDiffusion(get_config("tiny", **params)).eval()
+        torch.nn.init.zeros_(model.unet.conv_out.weight)
+        torch.nn.init.zeros_(model.unet.conv_out.bias)
+        out = sample_goals(model, image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
+        assert torch.allclose(out, image, atol=1e-5) == returns_image
+
+
+@pytest.mark.parametrize("params", [{}, {"target": "image", "prediction": "epsilon"}], ids=["change-x0", "image-eps"])
+def test_tiny_model_overfits_a_few_samples(data: Path, params: dict) -> None:
     torch.manual_seed(0)
-    cfg = get_config("tiny", drop_text=0.0, drop_image=0.0, drop_both=0.0)
+    cfg = get_config("tiny", drop_text=0.0, drop_image=0.0, drop_both=0.0, **params)
     ds = GoalGenDataset.from_folder(data, config=GoalGenDataConfig(cfg.image_size, cfg.goal_offset))
     batch = [ds[i] for i in np.linspace(0, len(ds) - 1, 4).astype(int)]
     image = to_unit(torch.from_numpy(np.stack([s["image"] for s in batch])))

@@ -25,6 +25,14 @@ class GoalGenConfig:
     text_dim: int = 384  # all-MiniLM-L6-v2 token embeddings
     # Diffusion (DESIGN.md, "Goal generator"): DDPM training, a fast multistep sampler at inference.
     train_timesteps: int = 1000
+    # What is diffused and what the UNet outputs. "image": the goal itself, "change": (goal - current) / 2,
+    # which is zero wherever the scene does not move in the N steps, so a model that has learnt nothing yet
+    # already returns the current frame instead of noise. "epsilon" predicts the noise, "sample" the clean
+    # target directly (with few sampler steps this avoids amplifying the noise estimate's error). The
+    # field defaults are the original parameterisation so that older checkpoints load unchanged; the named
+    # configs below use the measured better one (benchmarks/results/goalgen_cpu_quality.md).
+    target: str = "image"
+    prediction: str = "epsilon"
     beta_schedule: str = "squaredcos_cap_v2"
     # "ddim" (x0 clipped to the image range at every step) or "dpm" (DPM-Solver++ with dynamic
     # thresholding). Unclipped, an epsilon-predicting pixel model's x0 estimate at the first,
@@ -48,6 +56,10 @@ class GoalGenConfig:
             raise ValueError(f"attention_levels {self.attention_levels} out of range")
         if self.sampler not in ("dpm", "ddim"):
             raise ValueError(f"sampler must be 'dpm' or 'ddim'; got {self.sampler!r}")
+        if self.target not in ("image", "change"):
+            raise ValueError(f"target must be 'image' or 'change'; got {self.target!r}")
+        if self.prediction not in ("epsilon", "sample"):
+            raise ValueError(f"prediction must be 'epsilon' or 'sample'; got {self.prediction!r}")
         if self.drop_text + self.drop_image + self.drop_both > 1:
             raise ValueError("classifier-free dropout probabilities sum to more than 1")
 
@@ -66,14 +78,16 @@ class GoalGenConfig:
         return json.dumps(self.to_json(), indent=1)
 
 
+_PARAMETERISATION = {"target": "change", "prediction": "sample"}
 CONFIGS: dict[str, GoalGenConfig] = {
     "tiny": GoalGenConfig(
-        image_size=16, block_out_channels=(16, 32), attention_levels=(1,), attention_head_dim=8, sample_steps=4
+        image_size=16, block_out_channels=(16, 32), attention_levels=(1,), attention_head_dim=8, sample_steps=4,
+        **_PARAMETERISATION,
     ),
-    "cpu": GoalGenConfig(),
+    "cpu": GoalGenConfig(**_PARAMETERISATION),
     "gpu": GoalGenConfig(
         image_size=128, block_out_channels=(64, 128, 256, 256), attention_levels=(1, 2, 3), layers_per_block=2,
-        attention_head_dim=32, norm_num_groups=32,
+        attention_head_dim=32, norm_num_groups=32, **_PARAMETERISATION,
     ),
 }
 

@@ -1,9 +1,13 @@
 """The progress-guided goal image diffusion model (InstructPix2Pix-style, in pixel space).
 
 The UNet sees the noisy goal image concatenated channel-wise with the current static image and
-cross-attends to the prompt's token embeddings. Training is DDPM epsilon-prediction with
-InstructPix2Pix's classifier-free dropout (text only, image only, both); sampling combines the
-three predictions with separate text and image guidance scales, batched into one forward pass.
+cross-attends to the prompt's token embeddings. Training is DDPM with InstructPix2Pix's
+classifier-free dropout (text only, image only, both); sampling combines the three predictions with
+separate text and image guidance scales, batched into one forward pass. What is diffused (the goal or
+its change from the current frame) and what the UNet predicts (noise or the clean target) are
+config choices (GoalGenConfig.target / prediction); guidance is the same linear combination in
+either prediction space because, for a given noisy input, noise and clean estimates are affine in
+each other with weights summing to one.
 """
 
 from __future__ import annotations
@@ -57,14 +61,32 @@ class GoalDiffusion(nn.Module):
         return self.unet(x, timesteps, encoder_hidden_states=text_tokens, encoder_attention_mask=text_mask).sample
 
 
+def to_target(goal: torch.Tensor, image: torch.Tensor, config: GoalGenConfig) -> torch.Tensor:
+    """The diffused quantity in [-1, 1]: the goal, or half its difference from the current image."""
+    return (goal - image) / 2 if config.target == "change" else goal
+
+
+def from_target(x: torch.Tensor, image: torch.Tensor, config: GoalGenConfig) -> torch.Tensor:
+    """Inverse of ``to_target``: a goal image in [-1, 1]."""
+    return (image + 2 * x if config.target == "change" else x).clamp(-1, 1)
+
+
+def _schedule(config: GoalGenConfig) -> dict:
+    return {
+        "num_train_timesteps": config.train_timesteps,
+        "beta_schedule": config.beta_schedule,
+        "prediction_type": config.prediction,
+    }
+
+
 def noise_scheduler(config: GoalGenConfig) -> DDPMScheduler:
-    return DDPMScheduler(num_train_timesteps=config.train_timesteps, beta_schedule=config.beta_schedule)
+    return DDPMScheduler(**_schedule(config))
 
 
 def sampler(config: GoalGenConfig) -> DPMSolverMultistepScheduler | DDIMScheduler:
     """A fresh inference scheduler (multistep solvers keep state between steps, so never share one),
-    keeping the predicted clean image inside [-1, 1] (see GoalGenConfig.sampler)."""
-    common = {"num_train_timesteps": config.train_timesteps, "beta_schedule": config.beta_schedule}
+    keeping the predicted clean target inside [-1, 1] (see GoalGenConfig.sampler)."""
+    common = _schedule(config)
     if config.sampler == "dpm":
         return DPMSolverMultistepScheduler(**common, thresholding=True, sample_max_value=1.0)
     return DDIMScheduler(**common, clip_sample=True, clip_sample_range=1.0)
@@ -91,7 +113,8 @@ def diffusion_loss(
     null_mask: torch.Tensor,
     generator: torch.Generator | None = None,
 ) -> torch.Tensor:
-    """Epsilon-prediction MSE on a batch. ``image`` and ``goal`` are in [-1, 1]; ``null_*`` is the
+    """The MSE of the configured prediction (noise or clean target) on a batch. ``image`` and ``goal``
+    are in [-1, 1]; ``null_*`` is the
     encoding of the empty prompt, which replaces the text of the text-dropped samples. ``model`` may be
     a DistributedDataParallel wrapper, hence the separate ``config``; it is called exactly once."""
     b, device = goal.shape[0], goal.device
@@ -99,10 +122,11 @@ def diffusion_loss(
     tokens = torch.where(drop_text[:, None, None], null_tokens.expand_as(text_tokens), text_tokens)
     mask = torch.where(drop_text[:, None], null_mask.expand_as(text_mask), text_mask)
     cond = image * (~drop_image)[:, None, None, None]
+    target = to_target(goal, image, config)
     noise = torch.randn(goal.shape, generator=generator).to(device)
     t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(device)
-    noisy = scheduler.add_noise(goal, noise, t)
-    return F.mse_loss(model(noisy, t, cond, tokens, mask), noise)
+    noisy = scheduler.add_noise(target, noise, t)
+    return F.mse_loss(model(noisy, t, cond, tokens, mask), noise if config.prediction == "epsilon" else target)
 
 
 @torch.no_grad()
@@ -118,8 +142,8 @@ def sample_goals(
     text_guidance: float | None = None,
     image_guidance: float | None = None,
 ) -> torch.Tensor:
-    """Goal images in [-1, 1] for current images in [-1, 1], with dual classifier-free guidance:
-    eps = e(-, -) + s_img (e(img, -) - e(-, -)) + s_txt (e(img, txt) - e(img, -))."""
+    """Goal images in [-1, 1] for current images in [-1, 1], with dual classifier-free guidance on the
+    model's output (noise or clean target): e = e(-, -) + s_img (e(img, -) - e(-, -)) + s_txt (e(img, txt) - e(img, -))."""
     cfg = model.config
     steps = steps or cfg.sample_steps
     s_txt = cfg.text_guidance if text_guidance is None else text_guidance
@@ -135,6 +159,6 @@ def sample_goals(
     for t in sched.timesteps:
         inp = sched.scale_model_input(x, t).repeat(3, 1, 1, 1)
         e_full, e_img, e_none = model(inp, t.expand(3 * b), cond, tokens, mask).chunk(3)
-        eps = e_none + s_img * (e_img - e_none) + s_txt * (e_full - e_img)
-        x = sched.step(eps, t, x, generator=generator).prev_sample
-    return x.clamp(-1, 1)
+        guided = e_none + s_img * (e_img - e_none) + s_txt * (e_full - e_img)
+        x = sched.step(guided, t, x, generator=generator).prev_sample
+    return from_target(x, image, cfg)
