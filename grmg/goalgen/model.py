@@ -143,7 +143,8 @@ def sample_goals(
     image_guidance: float | None = None,
 ) -> torch.Tensor:
     """Goal images in [-1, 1] for current images in [-1, 1], with dual classifier-free guidance on the
-    model's output (noise or clean target): e = e(-, -) + s_img (e(img, -) - e(-, -)) + s_txt (e(img, txt) - e(img, -))."""
+    model's output (noise or clean target):
+    e = e(-, -) + s_img (e(img, -) - e(-, -)) + s_txt (e(img, txt) - e(img, -))."""
     cfg = model.config
     steps = steps or cfg.sample_steps
     s_txt = cfg.text_guidance if text_guidance is None else text_guidance
