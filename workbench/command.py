@@ -45,8 +45,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8080, help="port to listen on (default 8080)")
     p.add_argument("--variant", default="A", help="scene variant A-D at start (default A; the app can change it)")
     p.add_argument(
-        "--policy", default="runs/policy", help="the Run policy panel's policy checkpoint (default runs/policy)"
+        "--policy",
+        default="default",
+        help="the Run policy panel's policy checkpoint or run folder (default: 'default', the one shipped with grmg)",
     )
-    p.add_argument("--goalgen", default="runs/goalgen", help="... and goal generator checkpoint (default runs/goalgen)")
+    p.add_argument("--goalgen", default="default", help="... and goal generator checkpoint (default: the shipped one)")
     p.set_defaults(func=_run)
 

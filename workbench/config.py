@@ -16,5 +16,6 @@ class WorkbenchConfig:
     control_hz: float = 10.0  # the controller's rate: one recorded frame per control step
     scene_hz: float = 50.0  # rate of interpolated 3D-view updates while the scene moves
     seed: int | None = None  # first reset's seed; None draws one
-    policy: str = "runs/policy"  # the Run policy panel's initial checkpoint fields
-    goalgen: str = "runs/goalgen"
+    # The Run policy panel's initial checkpoint fields: the checkpoints shipped with grmg (grmg.pretrained).
+    policy: str = "default"
+    goalgen: str = "default"

@@ -7,19 +7,30 @@ import argparse
 
 def add_goalgen_options(g: argparse._ArgumentGroup) -> None:
     """The goal generator's checkpoint and sampler overrides (`grmg eval` shares them with --goal-images)."""
-    g.add_argument("--goalgen", help="goal generator checkpoint or run folder (not needed by a --no-goal-image policy)")
+    g.add_argument(
+        "--goalgen",
+        help="goal generator checkpoint or run folder, or 'default' (the shipped one, used when neither --policy "
+        "nor --goalgen is given); not needed by a --no-goal-image policy",
+    )
     g.add_argument("--sampler", choices=["ddim", "dpm"], help="override the goal generator's sampler")
     g.add_argument("--sample-steps", type=int, help="override the goal generator's number of sampling steps")
+    g.add_argument("--text-guidance", type=float, help="override the goal generator's text guidance scale")
+    g.add_argument("--image-guidance", type=float, help="override the goal generator's image guidance scale")
 
 
 def sampling_overrides(args: argparse.Namespace) -> dict:
-    """--sampler / --sample-steps as ``GoalGenerator.from_checkpoint`` overrides (only those given)."""
-    return {k: v for k, v in (("sampler", args.sampler), ("sample_steps", args.sample_steps)) if v is not None}
+    """The sampler flags given, as ``GoalGenerator.from_checkpoint`` overrides."""
+    names = ("sampler", "sample_steps", "text_guidance", "image_guidance")
+    return {k: getattr(args, k) for k in names if getattr(args, k) is not None}
 
 
 def add_agent_options(p: argparse.ArgumentParser, goalgen_options: bool = True) -> None:
     g = p.add_argument_group("GR-MG agent")
-    g.add_argument("--policy", help="policy checkpoint folder or run folder (its newest checkpoint)")
+    g.add_argument(
+        "--policy",
+        help="policy checkpoint folder or run folder (its newest checkpoint), or 'default': the checkpoint shipped "
+        "with grmg (grmg/pretrained/default/MODEL_CARD.md), used when omitted",
+    )
     if goalgen_options:
         add_goalgen_options(g)
     g.add_argument(
@@ -45,8 +56,10 @@ def agent_factory(args: argparse.Namespace, command: str):
     from grmg.rollout.agent import GRMGSettings
     from grmg.rollout.factory import GRMGAgentFactory
 
-    if not args.policy:
-        raise SystemExit(f"{command}: the GR-MG agent needs --policy CKPT (and --goalgen CKPT)")
+    policy, goalgen = args.policy, args.goalgen
+    if not policy:
+        policy, goalgen = "default", goalgen or "default"
+        print(f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)")
     settings = GRMGSettings(
         regenerate_every=args.regenerate_every,
         temporal_ensemble=args.ensemble,
@@ -54,7 +67,7 @@ def agent_factory(args: argparse.Namespace, command: str):
         seed=args.seed,
     )
     threads = args.torch_threads if args.torch_threads and args.torch_threads > 0 else None
-    factory = GRMGAgentFactory(args.policy, args.goalgen, settings, args.device, threads, sampling_overrides(args))
+    factory = GRMGAgentFactory(policy, goalgen, settings, args.device, threads, sampling_overrides(args))
     try:
         factory(args.seed)  # loads the models; bad checkpoints or settings fail before any chain runs
     except (ValueError, FileNotFoundError) as e:

@@ -101,6 +101,8 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
             "seed": args.seed,
             "sampler": generator.config.sampler,
             "sample_steps": generator.config.sample_steps,
+            "text_guidance": generator.config.text_guidance,
+            "image_guidance": generator.config.image_guidance,
             "use_progress": generator.config.use_progress,
         },
     }
@@ -146,7 +148,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_agent_options(p, goalgen_options=False)
     g = p.add_argument_group("goal images (the paper's Table II)")
     g.add_argument("--goal-images", action="store_true", help="score a goal generator instead of running chains")
-    add_goalgen_options(g)  # --goalgen, --sampler, --sample-steps: also the GR-MG agent's
+    add_goalgen_options(g)  # --goalgen and the sampler overrides: also the GR-MG agent's
     g.add_argument("--data", help="recordings folder whose held-out episodes supply the true goal frames")
     g.add_argument("--samples", type=int, default=200, help="frames to generate goals for (default 200)")
     g.add_argument("--split", default="heldout", choices=["heldout", "train", "all"], help="which episodes")

@@ -19,8 +19,8 @@ from grmg.rollout.agent import GRMGAgent, GRMGSettings, regeneration_interval
 
 @dataclass
 class GRMGAgentFactory:
-    policy: str | Path  # checkpoint folder or run folder (its newest checkpoint)
-    goalgen: str | Path | None  # None only for a policy without a goal image input
+    policy: str | Path  # checkpoint folder, run folder (its newest checkpoint) or "default" (grmg.pretrained)
+    goalgen: str | Path | None  # the same; None only for a policy without a goal image input
     settings: GRMGSettings = field(default_factory=GRMGSettings)
     device: str = "cpu"
     torch_threads: int | None = 1  # per process; None leaves torch's default
@@ -40,16 +40,19 @@ class GRMGAgentFactory:
 
             from grmg.goalgen import GoalGenerator
             from grmg.policy import Policy
+            from grmg.pretrained import resolve
             from grmg.train.checkpoint import resolve_checkpoint
 
             if self.torch_threads is not None:
                 torch.set_num_threads(self.torch_threads)
-            policy = Policy.load(resolve_checkpoint(self.policy), device=self.device)
+            policy = Policy.load(resolve_checkpoint(resolve(self.policy, "policy")), device=self.device)
             goalgen = None
             if policy.config.use_goal_image:
                 if self.goalgen is None:
                     raise ValueError(f"{self.policy}: this policy takes a goal image; give a goal generator checkpoint")
-                goalgen = GoalGenerator.from_checkpoint(self.goalgen, device=self.device, **self.sampling)
+                goalgen = GoalGenerator.from_checkpoint(
+                    resolve(self.goalgen, "goalgen"), device=self.device, **self.sampling
+                )
                 regeneration_interval(self.settings, goalgen.config.goal_offset[0])  # fail before any chain runs
             self._models = (policy, goalgen)
         return self._models
@@ -72,6 +75,7 @@ class GRMGAgentFactory:
             "ensemble_decay": self.settings.ensemble_decay if self.settings.temporal_ensemble else None,
             "sampler": goalgen.config.sampler if goalgen is not None else None,
             "sample_steps": goalgen.config.sample_steps if goalgen is not None else None,
+            "guidance": [goalgen.config.text_guidance, goalgen.config.image_guidance] if goalgen is not None else None,
             "use_progress": goalgen.config.use_progress if goalgen is not None else None,
             "use_text": pc.use_text,
             "use_goal_image": pc.use_goal_image,

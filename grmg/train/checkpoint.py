@@ -207,3 +207,14 @@ def prune(run_dir: str | Path, keep: int) -> None:
         shutil.rmtree(stale, ignore_errors=True)
     for _, folder in list_checkpoints(run_dir)[:-keep]:
         shutil.rmtree(folder)
+
+
+def export_checkpoint(src: str | Path, dst: str | Path, dtype: torch.dtype = torch.float16, **notes: Any) -> Path:
+    """An inference-only copy of a checkpoint (or a run's newest) at ``dst``: config.json and the EMA
+    weights with floating tensors cast to ``dtype`` (float16 halves what is shipped; models load it into
+    their float32 parameters), no training state. ``notes`` are added to config.json under "export"."""
+    config, state = load_checkpoint(src)
+    config = {**config, "export": {"from": str(resolve_checkpoint(src)), "dtype": str(dtype).removeprefix("torch.")}}
+    config["export"].update(notes)
+    state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
+    return write_checkpoint(Path(dst), config, state)

@@ -1,0 +1,185 @@
+"""Export the default checkpoints shipped in grmg/pretrained/default, evaluate them, write the model card.
+
+    MUJOCO_GL=egl python benchmarks/ship_default.py --policy RUN --goalgen RUN --data DATA \
+        [--chains 20] [--variants D,A] [--data-command "..."] [--out grmg/pretrained/default]
+
+Both runs' newest checkpoints are exported inference-only as float16 safetensors (no training state),
+then the *exported* files are what is evaluated, through the same CLI a user runs: `grmg eval
+--goal-images` on DATA's held-out episodes, and `grmg eval --agent grmg --policy default` chains on
+each variant next to the scripted expert (ceiling) and the random agent (floor) on the same chains.
+MODEL_CARD.md and eval.json record the training commands (from the runs' saved configs), the data
+command, every evaluation setting, the scores and the wall times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from grmg.pretrained import ROOT
+from grmg.train.checkpoint import export_checkpoint, load_checkpoint, resolve_checkpoint
+
+GOAL_SAMPLES = 96
+
+
+def grmg(*args: str) -> tuple[dict, float]:
+    """Run a `grmg eval` command writing JSON to a file; (its JSON, wall seconds)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.json"
+        start = time.perf_counter()
+        cmd = [sys.executable, "-m", "grmg.cli", *args]
+        cmd += ["--out", str(out)] if "--goal-images" not in args else []
+        result = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        wall = time.perf_counter() - start
+        if result.returncode:
+            raise SystemExit(f"{' '.join(cmd)} failed:\n{result.stderr[-3000:]}")
+        data = json.loads(result.stdout) if "--goal-images" in args else json.loads(out.read_text())
+    return data, wall
+
+
+def training_command(run: str, kind: str) -> dict:
+    config, _ = load_checkpoint(run)
+    return {
+        "checkpoint": str(resolve_checkpoint(run)),
+        "task": config["task"],
+        "step": config["step"],
+        "train": config["train"],
+        "model": config["model"],
+        "kind": kind,
+    }
+
+
+def chain_row(name: str, report: dict, wall: float) -> dict:
+    return {
+        "agent": name,
+        "variant": report["variant"],
+        "chains": report["chains"],
+        "success_rates": report["success_rates"],
+        "avg_len": report["avg_len"],
+        "wall_s": round(wall, 1),
+    }
+
+
+def markdown(card: dict) -> str:
+    g = card["goal_images"]
+    lines = [
+        "# Model card: the shipped `default` GR-MG checkpoints",
+        "",
+        "`grmg rollout`, `grmg eval --agent grmg` and the workbench's Run policy panel use these when no",
+        "checkpoint is given (`--policy default`). They are the `cpu` configurations, trained on this machine",
+        "(2 CPU cores, one torch thread each) on scripted-expert demonstrations of variants A, B and C;",
+        "variant D is never seen in training. Weights are float16 safetensors (no pickle), EMA weights.",
+        "",
+        "## Training",
+        "",
+        f"- Data: `{card['data_command']}`",
+    ]
+    for kind in ("goalgen", "policy"):
+        t = card["training"][kind]
+        tc = t["train"]
+        lines.append(
+            f"- {kind}: `{card['commands'][kind]}` — {t['step']} steps x batch {tc['batch_size']}, lr {tc['lr']}, "
+            f"EMA {tc['ema_decay']}, seed {tc.get('seed', 0)}"
+        )
+    lines += [
+        "",
+        "## Goal images (held-out episodes of the training data, id-hash split)",
+        "",
+        "| goals | n | MSE (0-255) | PSNR dB | SSIM |",
+        "|---|---|---|---|---|",
+        f"| generated ({g['settings']['sampler']}, {g['settings']['sample_steps']} steps) | {g['scores']['n']} | "
+        f"{g['scores']['mse']:.0f} | {g['scores']['psnr']:.2f} | {g['scores']['ssim']:.3f} |",
+        "",
+        "## Chains of 5 tasks (CALVIN-style; success of the first k tasks in a row)",
+        "",
+        "| agent | variant | chains | 1 | 2 | 3 | 4 | 5 | avg len | wall s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in card["chains"]:
+        rates = " | ".join(f"{100 * s:.0f}%" for s in r["success_rates"])
+        lines.append(
+            f"| {r['agent']} | {r['variant']} | {r['chains']} | {rates} | {r['avg_len']:.2f} | {r['wall_s']} |"
+        )
+    lines += ["", f"Agent settings: `{json.dumps(card['agent_settings'])}`", "", card["reading"], ""]
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", help="policy run or checkpoint folder")
+    ap.add_argument("--goalgen", help="goal generator run or checkpoint folder")
+    ap.add_argument("--data", help="the goal generator's training folder (held-out episodes scored)")
+    ap.add_argument("--data-command", default="", help="how --data was generated, for the card")
+    ap.add_argument("--policy-command", default="", help="the policy's training command, for the card")
+    ap.add_argument("--goalgen-command", default="", help="the goal generator's training command, for the card")
+    ap.add_argument("--chains", type=int, default=20, help="chains per variant and agent (default 20)")
+    ap.add_argument("--variants", default="D,A", help="variants to run chains on (default D,A)")
+    ap.add_argument("--workers", type=int, default=1, help="grmg eval --workers (default 1)")
+    ap.add_argument("--reading", default="", help="a paragraph interpreting the results, for the card")
+    ap.add_argument("--out", default=str(ROOT / "default"), help="where the shipped folder goes")
+    ap.add_argument("--card-only", action="store_true", help="only rewrite MODEL_CARD.md from eval.json (+ --reading)")
+    args = ap.parse_args()
+
+    out = Path(args.out)
+    if args.card_only:
+        card = json.loads((out / "eval.json").read_text())
+        card["reading"] = args.reading or card["reading"]
+        (out / "eval.json").write_text(json.dumps(card, indent=1))
+        (out / "MODEL_CARD.md").write_text(markdown(card))
+        return 0
+    if not (args.policy and args.goalgen and args.data):
+        ap.error("--policy, --goalgen and --data are required (unless --card-only)")
+    training = {"policy": training_command(args.policy, "policy"), "goalgen": training_command(args.goalgen, "goalgen")}
+    for kind in ("policy", "goalgen"):
+        export_checkpoint(getattr(args, kind), out / kind, command=getattr(args, f"{kind}_command"))
+    goal, goal_wall = grmg(
+        "eval",
+        "--goal-images",
+        "--goalgen",
+        str(out / "goalgen"),
+        "--data",
+        args.data,
+        "--samples",
+        str(GOAL_SAMPLES),
+        "--json",
+        "--quiet",
+    )
+    goal["wall_s"] = round(goal_wall, 1)
+    chains, agent_settings = [], {}
+    agents = (
+        ("GR-MG (default)", ["--agent", "grmg", "--policy", str(out / "policy"), "--goalgen", str(out / "goalgen")]),
+        ("scripted expert", ["--agent", "expert"]),
+        ("random", ["--agent", "random"]),
+    )
+    for variant in args.variants.split(","):
+        for name, agent in agents:
+            common = ["--variant", variant, "--chains", str(args.chains), "--workers", str(args.workers), "--quiet"]
+            report, wall = grmg("eval", *agent, *common)
+            chains.append(chain_row(name, report, wall))
+            agent_settings = report["settings"].get("agent", agent_settings)
+            print(f"{name} on {variant}: {report['success_rates']} ({wall:.0f} s)", flush=True)
+    card = {
+        "data_command": args.data_command,
+        "commands": {"policy": args.policy_command, "goalgen": args.goalgen_command},
+        "training": training,
+        "goal_images": goal,
+        "chains": chains,
+        "agent_settings": agent_settings,
+        "reading": args.reading,
+    }
+    (out / "eval.json").write_text(json.dumps(card, indent=1))
+    (out / "MODEL_CARD.md").write_text(markdown(card))
+    print(markdown(card))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
