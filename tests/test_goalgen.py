@@ -163,11 +163,13 @@ def test_cli_trains_and_evaluates(data: Path, tmp_path: Path, capsys: pytest.Cap
         main([*args, "--batch-size", "4"])  # a fresh run into a used folder is refused
     capsys.readouterr()
     assert main(["eval", "--goal-images", "--goalgen", str(run), "--data", str(data), "--split", "all",
-                 "--samples", "5", "--json", "--quiet"]) == 0  # fmt: skip
+                 "--samples", "5", "--json", "--quiet", "--text-guidance", "3"]) == 0  # fmt: skip
     report = json.loads(capsys.readouterr().out)
-    scores = report["scores"]
+    scores, copy = report["scores"], report["copy_current_frame"]
     assert scores["n"] == 5 and scores["mse"] > 0 and 0 < scores["psnr"] < 100 and -1 <= scores["ssim"] <= 1
-    assert report["settings"]["use_progress"] is False
+    # Two steps of training are far from copying the frame; 7 steps ahead the copy is structurally close.
+    assert copy["n"] == 5 and copy["ssim"] > 0.5 and copy["mse"] < scores["mse"]
+    assert report["settings"]["use_progress"] is False and report["settings"]["text_guidance"] == 3
     with pytest.raises(SystemExit, match="needs --goalgen"):
         main(["eval", "--goal-images", "--data", str(data)])
 

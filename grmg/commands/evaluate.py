@@ -83,16 +83,18 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
     if not args.goalgen or not args.data:
         raise SystemExit("grmg eval --goal-images needs --goalgen CKPT and --data DIR")
     from grmg.goalgen import GoalGenerator
-    from grmg.rollout.goal_eval import GoalEvalSettings, evaluate_goal_images
+    from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
 
     try:
         generator = GoalGenerator.from_checkpoint(args.goalgen, **sampling_overrides(args))
         settings = GoalEvalSettings(samples=args.samples, split=args.split, seed=args.seed)
         scores = evaluate_goal_images(generator, args.data, settings, progress=not args.quiet)
+        baseline = evaluate_goal_images(CopyCurrentFrame(generator.config), args.data, settings, progress=False)
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"grmg eval --goal-images: {e}") from None
     data = {
         "scores": scores.to_json(),
+        "copy_current_frame": baseline.to_json(),
         "settings": {
             "goalgen": str(args.goalgen),
             "data": str(args.data),
@@ -111,8 +113,8 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=1))
     else:
-        s = scores
-        print(f"{s.n} goal images ({args.split}): MSE {s.mse:.1f}  PSNR {s.psnr:.2f} dB  SSIM {s.ssim:.3f}")
+        for what, s in (("generated", scores), ("copy of the current frame", baseline)):
+            print(f"{s.n} goal images ({args.split}), {what}: MSE {s.mse:.1f}  PSNR {s.psnr:.2f} dB  SSIM {s.ssim:.3f}")
     return 0
 
 

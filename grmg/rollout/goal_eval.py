@@ -15,8 +15,21 @@ import numpy as np
 from tqdm import tqdm
 
 from grmg.data import GoalGenDataConfig, GoalGenDataset, Selection
+from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import GoalGenerator
 from grmg.rollout.goal_metrics import GoalImageScores, score
+
+
+class CopyCurrentFrame:
+    """The trivial goal generator: the goal is the current frame, unchanged. N steps ahead most pixels
+    have not moved, so this sets the bar a generator has to clear before its goals say anything (and
+    mean PSNR flatters it: frames where the arm stood still score near-infinite dB)."""
+
+    def __init__(self, config: GoalGenConfig) -> None:
+        self.config = config  # the resolution and goal offset to evaluate at
+
+    def generate(self, image: np.ndarray, instruction: object, progress: object, seed: int | None = None) -> np.ndarray:
+        return image.copy()
 
 
 @dataclass(frozen=True)
@@ -30,7 +43,10 @@ class GoalEvalSettings:
 
 
 def evaluate_goal_images(
-    generator: GoalGenerator, data: str | Path, settings: GoalEvalSettings = GoalEvalSettings(), progress: bool = True
+    generator: GoalGenerator | CopyCurrentFrame,
+    data: str | Path,
+    settings: GoalEvalSettings = GoalEvalSettings(),
+    progress: bool = True,
 ) -> GoalImageScores:
     cfg = generator.config
     offset = cfg.goal_offset[0]
