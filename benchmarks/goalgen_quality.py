@@ -1,0 +1,102 @@
+"""Goal image quality of trained goal generators on the same held-out frames, against copying the frame.
+
+    MUJOCO_GL=egl python benchmarks/goalgen_quality.py --data DATA --runs NAME=RUN [NAME=RUN ...] \
+        [--samples 96] [--sweep-samples 24] [--name goalgen_cpu_quality]
+
+Every run is scored with `grmg.rollout.goal_eval` (the code behind `grmg eval --goal-images`) on the
+same frames of DATA's held-out episodes, next to the trivial generator that returns the current
+frame. Mean PSNR flatters copying (frames where nothing moved score near-infinite dB), so the table
+also gives the MSE and SSIM, and the share of frames where a run beats the copy on MSE. A guidance
+sweep on the first ``--sweep-samples`` frames shows how much the two scales matter. Each run's model
+config (parameterisation), steps, first/last logged loss and logged training throughput are read from
+its folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import torch
+from report import markdown_table, save
+
+from grmg.goalgen import GoalGenerator
+from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
+from grmg.train.checkpoint import load_checkpoint
+
+SWEEP = ((7.5, 2.5), (3.0, 1.5), (1.5, 1.2), (1.0, 1.0))  # (text, image) guidance
+
+
+def run_info(run: Path) -> dict:
+    config, _ = load_checkpoint(run)
+    log = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines() if line.strip()]
+    m = config["model"]
+    return {
+        "step": config["step"],
+        "target": m.get("target", "image"),
+        "prediction": m.get("prediction", "epsilon"),
+        "batch_size": config["train"]["batch_size"],
+        "loss_first": log[0]["loss"],
+        "loss_last": log[-1]["loss"],
+        "median_samples_s": float(np.median([r["samples_per_s"] for r in log])),
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="recordings folder the runs trained on (its held-out side is scored)")
+    ap.add_argument("--runs", nargs="+", required=True, metavar="NAME=RUN", help="goal generator runs to compare")
+    ap.add_argument("--samples", type=int, default=96, help="held-out frames scored per run (default 96)")
+    ap.add_argument("--sweep-samples", type=int, default=24, help="frames for the guidance sweep (0: no sweep)")
+    ap.add_argument("--name", default="goalgen_cpu_quality", help="results/NAME.md and .json (default %(default)s)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+
+    settings = GoalEvalSettings(samples=args.samples)
+    rows, results = [], {"data": args.data, "samples": args.samples, "runs": {}}
+    copy_scored = None
+    for spec in args.runs:
+        name, _, path = spec.partition("=")
+        run = Path(path)
+        gen = GoalGenerator.from_checkpoint(run, device="cpu")
+        start = time.perf_counter()
+        scores = evaluate_goal_images(gen, args.data, settings, progress=False)
+        wall = time.perf_counter() - start
+        if copy_scored is None:
+            copy_scored = evaluate_goal_images(CopyCurrentFrame(gen.config), args.data, settings, progress=False)
+        sweep = []
+        for text, image in SWEEP[: 0 if args.sweep_samples == 0 else None]:
+            g = GoalGenerator.from_checkpoint(run, device="cpu", text_guidance=text, image_guidance=image)
+            s = evaluate_goal_images(g, args.data, replace(settings, samples=args.sweep_samples), progress=False)
+            sweep.append({"text_guidance": text, "image_guidance": image, **s.to_json()})
+        info = run_info(run)
+        results["runs"][name] = {"run": str(run), **info, "scores": scores.to_json(), "eval_s": round(wall, 1),
+                                 "guidance_sweep": sweep}  # fmt: skip
+        rows.append([name, f"{info['target']} / {info['prediction']}", info["step"], f"{info['loss_last']:.4f}",
+                     f"{scores.mse:.0f}", f"{scores.psnr:.2f}", f"{scores.ssim:.3f}"])  # fmt: skip
+        print(f"{name}: {scores.to_json()} ({wall:.0f} s)", flush=True)
+    results["copy_current_frame"] = copy_scored.to_json()
+    copy = copy_scored
+    rows.append(["copy of the current frame", "-", "-", "-", f"{copy.mse:.0f}", f"{copy.psnr:.2f}", f"{copy.ssim:.3f}"])
+    header = ["goals", "diffused / predicted", "steps", "last loss", "MSE (0-255)", "PSNR dB", "SSIM"]
+    note = f"{args.samples} frames of held-out episodes of `{args.data}`; 10 DDIM steps, guidance text 7.5 / image 2.5."
+    md = [markdown_table("Goal generator quality on held-out frames", header, rows), note]
+    for name, r in results["runs"].items():
+        if r["guidance_sweep"]:
+            srows = [[str(g["text_guidance"]), str(g["image_guidance"]), f"{g['mse']:.0f}", f"{g['psnr']:.2f}",
+                      f"{g['ssim']:.3f}"] for g in r["guidance_sweep"]]  # fmt: skip
+            title = f"Guidance sweep: {name}, first {args.sweep_samples} frames"
+            md += ["", markdown_table(title, ["text", "image", "MSE", "PSNR dB", "SSIM"], srows)]
+    save(args.name, "\n".join(md), results)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
