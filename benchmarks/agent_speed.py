@@ -2,6 +2,7 @@
 goal generation, where the time goes, and chains per hour.
 
     MUJOCO_GL=egl python benchmarks/agent_speed.py [--configs tiny,cpu] [--steps 60] [--chains 2] [--threads 1]
+        [--out STEM] [--quick]
 
 Models are untrained (speed does not depend on the weights): the policy and the goal generator of
 each named configuration, on the CPU. Every mode runs the real loop (simulator step, rendering both
@@ -16,21 +17,20 @@ Time is split into diffusion (``GoalGenerator.generate``), policy (``Policy.act`
 the default agent (an untrained agent fails its first subtask after 150 steps, which is what a
 chain costs at the low end) and extrapolated to a chain of five successful subtasks at the scripted
 expert's pace (its mean steps per chain on the same seeds).
-Writes benchmarks/results/agent_speed.{md,json}.
+Writes benchmarks/results/agent_speed.{md,json} unless --out says otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import torch
+from report import RESULTS, add_out_option, parse_args, save
 
 from grmg.goalgen import GoalDiffusion, GoalGenerator
 from grmg.goalgen import get_config as goalgen_config
@@ -42,7 +42,6 @@ from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import run_subtask
 
-RESULTS = Path(__file__).parent / "results"
 IMAGE_SIZE = 128
 INSTRUCTION = "open the drawer"
 
@@ -126,7 +125,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=60, help="timed control steps per mode")
     parser.add_argument("--chains", type=int, default=2, help="real chains timed per configuration")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the eval default is 1 per process)")
-    args = parser.parse_args()
+    add_out_option(parser, RESULTS / "agent_speed")
+    args = parse_args(parser, quick={"steps": 30, "chains": 1})
     torch.set_num_threads(args.threads)
     env = TabletopEnv(EnvConfig("D", IMAGE_SIZE, render=True))
     expert_steps = expert_chain_steps(10)
@@ -144,8 +144,6 @@ def main() -> None:
               f"{expert_steps:.0f} steps", flush=True)  # fmt: skip
     meta = {"threads": args.threads, "steps": args.steps, "image_size": IMAGE_SIZE, "cpu_count": os.cpu_count(),
             "load_avg": os.getloadavg()}  # fmt: skip
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "agent_speed.json").write_text(json.dumps({"meta": meta, "configs": rows}, indent=1))
     lines = [
         "# GR-MG agent speed (closed loop, CPU)",
         "",
@@ -169,8 +167,7 @@ def main() -> None:
         c = row["chains"]
         lines.append(f"| {name} | {c['measured_chains_per_hour']:.0f} | {c['measured_steps']} | "
                      f"{c['successful_chains_per_hour']:.0f} ({c['successful_chain_steps']:.0f} steps) |")  # fmt: skip
-    (RESULTS / "agent_speed.md").write_text("\n".join(lines) + "\n")
-    print(f"wrote {RESULTS / 'agent_speed.md'}")
+    save(args.out, "\n".join(lines) + "\n", {"meta": meta, "configs": rows})
 
 
 if __name__ == "__main__":

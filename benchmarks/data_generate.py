@@ -1,6 +1,7 @@
 """Frames per second that `grmg data generate` writes, for the arm and the hand, and where the time goes.
 
     python benchmarks/data_generate.py [--episodes 20] [--image-size 128] [--embodiments arm,hand]
+        [--out STEM] [--quick]
 
 Each embodiment writes ``--episodes`` expert episodes (one per task, cycling over variants A-C)
 into a temporary folder. The time is split into rendering both cameras, encoding + writing (JPEG,
@@ -11,13 +12,12 @@ tasks, plus building one scene per variant. Prints a table and writes it to benc
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 
-from grmg.datagen import GenerateConfig, generate
+from report import RESULTS, add_out_option, parse_args, save
 
-RESULTS = Path(__file__).parent / "results"
+from grmg.datagen import GenerateConfig, generate
 
 
 def measure(embodiment: str, episodes: int, image_size: int) -> dict[str, float]:
@@ -43,8 +43,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20, help="episodes per embodiment (default 20)")
     parser.add_argument("--image-size", type=int, default=128)
     parser.add_argument("--embodiments", default="arm,hand")
-    parser.add_argument("--out", type=Path, default=RESULTS / "data_generate")
-    args = parser.parse_args()
+    add_out_option(parser, RESULTS / "data_generate")
+    args = parse_args(parser, quick={"episodes": 10})
     rows = {e: measure(e, args.episodes, args.image_size) for e in args.embodiments.split(",")}
     lines = [
         f"# grmg data generate: frames written per second ({args.image_size} px, two cameras)\n",
@@ -58,10 +58,7 @@ def main() -> None:
             f"{share['sim_s']:.0f} | {share['render_s']:.0f} | {share['write_s']:.0f} | {r['kb_per_frame']:.1f} |"
         )
     md = "\n".join(lines) + "\n\nsim = physics, IK, expert and unrecorded setup steps, scene construction.\n"
-    print(md)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.with_suffix(".md").write_text(md)
-    args.out.with_suffix(".json").write_text(json.dumps({"image_size": args.image_size, "rows": rows}, indent=1))
+    save(args.out, md, {"image_size": args.image_size, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
 """Samples per second of the two training datasets, decoding JPEGs on access vs the frame cache.
 
     python benchmarks/dataset_speed.py [--data DIR] [--episodes 20] [--image-size 64] [--samples 400]
+        [--out STEM] [--quick]
 
 Without ``--data`` it first writes ``--episodes`` expert episodes (128 px, variants A-C) into a
 temporary folder with ``grmg data generate``'s library call. Each dataset is read in a random
 order (the order training uses) without a cache and with a warm cache; the time to build the cache
 is printed separately. Both runs happen in this process, one after the other, so the ratio compares
-like with like. Writes benchmarks/results/dataset_speed.{md,json}.
+like with like. Writes benchmarks/results/dataset_speed.{md,json} unless --out says otherwise.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from report import markdown_table, save
+from report import RESULTS, add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.data import GoalGenDataConfig, GoalGenDataset, PolicyDataConfig, PolicyDataset
 from grmg.datagen import GenerateConfig, generate
@@ -60,7 +61,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20, help="episodes to generate without --data")
     parser.add_argument("--image-size", type=int, default=64, help="dataset image size (default 64, the cpu configs)")
     parser.add_argument("--samples", type=int, default=400, help="samples read per measurement")
-    args = parser.parse_args()
+    add_out_option(parser, RESULTS / "dataset_speed")
+    args = parse_args(parser, quick={"episodes": 10, "samples": 200})
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data
         if data is None:
@@ -74,8 +76,7 @@ def main() -> None:
     ]  # fmt: skip
     title = f"Dataset samples/s, JPEG decoding vs frame cache ({args.image_size} px, {args.samples} random samples)"
     headers = ["dataset", "samples", "no cache /s", "cache /s", "speedup", "cache build s"]
-    settings = vars(args) | {"data": str(args.data)}
-    save("dataset_speed", markdown_table(title, headers, table), {"settings": settings, "rows": rows})
+    save(args.out, markdown_table(title, headers, table), {"settings": settings(args), "rows": rows})
 
 if __name__ == "__main__":
     main()

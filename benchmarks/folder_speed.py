@@ -4,7 +4,7 @@ a relabel (byte-preserving rewrite + check) and a video import take on a folder 
 Episodes are real simulator frames (128 px, both cameras, 10 Hz) recorded through EpisodeWriter;
 the frames are rendered once and reused so that the benchmark measures the folder, not MuJoCo.
 
-    MUJOCO_GL=egl python benchmarks/folder_speed.py [--episodes 20] [--frames 200]
+    MUJOCO_GL=egl python benchmarks/folder_speed.py [--episodes 20] [--frames 200] [--out STEM]
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import cv2
 import numpy as np
+from report import add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.episodes import EpisodeMeta, EpisodeWriter, import_video, list_episodes, relabel, verify_folder
 from grmg.sim.env import EnvConfig, TabletopEnv
@@ -47,8 +48,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--frames", type=int, default=200)
-    args = parser.parse_args()
+    add_out_option(parser, None)
+    args = parse_args(parser)
     frames = render(args.frames)
+    total = args.episodes * args.frames
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         start = time.perf_counter()
@@ -59,26 +62,33 @@ def main() -> None:
                 for obs, action in frames:
                     w.add_frame(obs, action)
                 w.save(success=True)
-        write_s = time.perf_counter() - start
-        size_mb = sum(p.stat().st_size for p in folder.glob("*.mcap")) / 1e6
-        total = args.episodes * args.frames
-        print(f"{args.episodes} episodes x {args.frames} frames (128 px, 2 cameras), {size_mb:.1f} MB")
-        print(f"write:   {total / write_s:8.0f} frames/s (JPEG encoding, fsync every 0.5 s / 10 frames)")
+        r = {"write_frames_per_s": total / (time.perf_counter() - start)}
+        r["mb_per_episode"] = sum(p.stat().st_size for p in folder.glob("*.mcap")) / 1e6 / args.episodes
         entries, s = timed(lambda: list_episodes(folder))
         assert all(e.ok for e in entries)
-        print(f"list:    {s * 1000:8.1f} ms for the folder ({s / args.episodes * 1000:.2f} ms per episode)")
+        r["list_ms"], r["list_ms_per_episode"] = 1000 * s, 1000 * s / args.episodes
         entries, s = timed(lambda: verify_folder(folder))
         assert all(e.ok for e in entries)
-        print(f"verify:  {s:8.2f} s for the folder ({total / s:.0f} frames/s)")
+        r["verify_s"], r["verify_frames_per_s"] = s, total / s
         _, s = timed(lambda: relabel(folder, "ep000", "pull the drawer open"))
-        print(f"relabel: {s * 1000:8.1f} ms for one {args.frames}-frame episode (copy, fsync, check, rename)")
+        r["relabel_ms"] = 1000 * s
         clip = folder / "clip.mp4"
         writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (640, 480))
         for obs, _ in frames:
             writer.write(cv2.resize(cv2.cvtColor(obs.images["static"], cv2.COLOR_RGB2BGR), (640, 480)))
         writer.release()
         _, s = timed(lambda: import_video(clip, "open the drawer", folder / "imported"))
-        print(f"import:  {args.frames / s:8.0f} frames/s (640x480 mp4v -> 128 px episode)")
+        r["import_frames_per_s"] = args.frames / s
+    rows = [
+        ["write", f"{r['write_frames_per_s']:.0f} frames/s", "JPEG encoding, fsync every 0.5 s / 10 frames"],
+        ["list", f"{r['list_ms']:.1f} ms", f"the folder ({r['list_ms_per_episode']:.2f} ms per episode)"],
+        ["verify", f"{r['verify_s']:.2f} s", f"the folder ({r['verify_frames_per_s']:.0f} frames/s)"],
+        ["relabel", f"{r['relabel_ms']:.1f} ms", f"one {args.frames}-frame episode (copy, fsync, check, rename)"],
+        ["import", f"{r['import_frames_per_s']:.0f} frames/s", "640x480 mp4v -> 128 px episode"],
+    ]
+    title = (f"Recordings folder: {args.episodes} episodes x {args.frames} frames (128 px, 2 cameras), "
+             f"{r['mb_per_episode']:.2f} MB per episode")  # fmt: skip
+    save(args.out, markdown_table(title, ["operation", "time", "for"], rows), {"settings": settings(args), **r})
 
 
 if __name__ == "__main__":

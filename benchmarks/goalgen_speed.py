@@ -1,11 +1,12 @@
 """Goal generator speed on this machine: training samples/s and milliseconds per generated goal image.
 
-    python benchmarks/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N]
+    python benchmarks/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N] [--out STEM] [--quick]
 
 Training is timed on random tensors of the configuration's resolution with real prompt embeddings
 (a full AdamW step: forward, backward, clipping, update), after one warm-up step. Generation is
 ``GoalGenerator.generate`` with the configuration's sampler and step count, for one image and for a
-batch of 8 (per-image time reported). Writes benchmarks/results/goalgen_speed.{md,json}.
+batch of 8 (per-image time reported). Writes benchmarks/results/goalgen_speed.{md,json} unless --out
+says otherwise.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import time
 
 import numpy as np
 import torch
-from report import markdown_table, save
+from report import RESULTS, add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.goalgen import GoalDiffusion, GoalGenerator, get_config
 from grmg.goalgen.model import diffusion_loss, noise_scheduler
@@ -62,7 +63,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=5, help="timed training steps per configuration")
     # One thread by default: on this 2-core machine two threads were often far slower under any other load.
     parser.add_argument("--threads", type=int, default=1)
-    args = parser.parse_args()
+    add_out_option(parser, RESULTS / "goalgen_speed")
+    # --quick leaves gpu out: on two loaded cores its warm-up, one step and a few 128 px goals ran past 5 min.
+    args = parse_args(parser, quick={"steps": 2, "configs": "tiny,cpu"})
     torch.set_num_threads(args.threads)
     batches = {"tiny": 8, "cpu": 16, "gpu": 8}
     rows = {}
@@ -86,7 +89,7 @@ def main() -> None:
     ]  # fmt: skip
     headers = ["config", "px", "params (M)", "train samples/s (batch)", "sampler", "ms/goal, batch 1", "ms/goal, b8"]
     md = markdown_table(f"Goal generator speed (CPU, {args.threads} threads)", headers, table)
-    save("goalgen_speed", md, {"settings": vars(args), "rows": rows})
+    save(args.out, md, {"settings": settings(args), "rows": rows})
 
 if __name__ == "__main__":
     main()

@@ -2,7 +2,7 @@
 episodes, frame cache, MiniLM text, the shared Trainer's step with clipping and EMA) and
 milliseconds per `Policy.act` call with a full history (T = h) and at a subtask's start (T = 1).
 
-    MUJOCO_GL=egl python benchmarks/policy_speed.py [--configs tiny,cpu,gpu] [--threads 2] [--json OUT]
+    MUJOCO_GL=egl python benchmarks/policy_speed.py [--configs tiny,cpu,gpu] [--threads 2] [--out STEM] [--quick]
 
 Training samples/s is the Trainer's own figure (log.jsonl, checkpoint time excluded) over the second
 half of the run, so the first steps' warm-up does not count. The gpu configuration runs here with a
@@ -22,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import torch
+from report import add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.datagen import GenerateConfig, generate
 from grmg.policy import Policy, get_config
@@ -77,8 +78,8 @@ def main() -> None:
     parser.add_argument("--configs", default="tiny,cpu,gpu")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch CPU threads")
     parser.add_argument("--calls", type=int, default=20, help="act calls timed per history length")
-    parser.add_argument("--json", type=Path, help="also write the results here")
-    args = parser.parse_args()
+    add_out_option(parser, None)
+    args = parse_args(parser, quick={"calls": 8})
     torch.set_num_threads(args.threads)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,20 +89,14 @@ def main() -> None:
             params = sum(p.numel() for p in PolicyTask(data, get_config(name)).build_model().parameters())
             row = {"config": name, "params_M": params / 1e6, "batch": RUNS[name][0], "threads": args.threads}
             row["train_samples_per_s"] = train_rate(name, data, Path(tmp))
-            row.update(act_ms(name, data, args.calls if name != "gpu" else 5))
+            row.update(act_ms(name, data, args.calls if name != "gpu" else min(args.calls, 5)))
             rows.append(row)
-            print(json.dumps(row))
-    print(
-        f"\n| config | params (M) | batch | train samples/s | act ms (T=h) | act ms (T=1) |  ({args.threads} threads)"
-    )
-    print("|---|---|---|---|---|---|")
-    for r in rows:
-        print(
-            f"| {r['config']} | {r['params_M']:.2f} | {r['batch']} | {r['train_samples_per_s']:.1f} "
-            f"| {r['act_ms_full']:.1f} | {r['act_ms_first']:.1f} |"
-        )
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+            print(json.dumps(row), flush=True)
+    table = [[r["config"], f"{r['params_M']:.2f}", str(r["batch"]), f"{r['train_samples_per_s']:.1f}",
+              f"{r['act_ms_full']:.1f}", f"{r['act_ms_first']:.1f}"] for r in rows]  # fmt: skip
+    headers = ["config", "params (M)", "batch", "train samples/s", "act ms (T=h)", "act ms (T=1)"]
+    md = markdown_table(f"Policy speed (CPU, {args.threads} threads)", headers, table)
+    save(args.out, md, {"settings": settings(args), "rows": rows})
 
 
 if __name__ == "__main__":

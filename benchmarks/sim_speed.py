@@ -3,7 +3,7 @@ camera frames per second at 64, 128 and 224 px with the fast render settings (of
 sized to the camera, no shadows) against MuJoCo's defaults (640x480 buffer, 4096 shadow map),
 measured in the same run.
 
-    MUJOCO_GL=egl python benchmarks/sim_speed.py [--steps 400] [--frames 60]
+    MUJOCO_GL=egl python benchmarks/sim_speed.py [--steps 400] [--frames 60] [--out STEM]
 """
 
 from __future__ import annotations
@@ -16,8 +16,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco
 import numpy as np
+from report import add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.sim.env import EnvConfig, TabletopEnv
+
+SIZES = (64, 128, 224)
 
 
 def _rate(fn, n: int) -> float:
@@ -53,7 +56,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=400, help="control steps to time")
     parser.add_argument("--frames", type=int, default=60, help="frames to time per setting")
-    args = parser.parse_args()
+    add_out_option(parser, None)
+    args = parse_args(parser)
 
     r = control_rates(args.steps)
     print(f"control steps/s (IK + {r['substeps']} physics substeps, no rendering): {r['control']:8.1f}")
@@ -61,11 +65,15 @@ def main() -> None:
     print(f"  physics control steps/s alone:                           {r['physics']:8.1f}")
     print(f"  real-time factor at 10 Hz:                               {r['control'] / 10:8.1f}x")
     print()
-    print("camera frames/s (static camera)   fast      default   fast/default")
-    for size in (64, 128, 224):
+    render = {}
+    for size in SIZES:
         fast = render_fps(size, True, args.frames)
         default = render_fps(size, False, max(10, args.frames // 4))
-        print(f"  {size:3d} px                      {fast:8.1f}  {default:8.1f}   {fast / default:8.1f}x")
+        render[str(size)] = {"fast_fps": fast, "default_fps": default, "ratio": fast / default}
+    rows = [[f"{size} px", f"{v['fast_fps']:.1f}", f"{v['default_fps']:.1f}", f"{v['ratio']:.1f}x"]
+            for size, v in render.items()]  # fmt: skip
+    md = markdown_table("Camera frames/s (static camera)", ["size", "fast", "default", "fast/default"], rows)
+    save(args.out, md, {"settings": settings(args), "control": r, "render": render})
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Workbench teleop speed: the control loop's rate and cost, the 3D view's update rate, and the
 gizmo-to-arm latency, without and with a browser (headless Chromium) connected to the server.
 
-    MUJOCO_GL=egl python benchmarks/teleop_loop.py [--trials 20] [--no-browser] [--out FILE.md]
+    MUJOCO_GL=egl python benchmarks/teleop_loop.py [--trials 20] [--no-browser] [--out STEM] [--quick]
 
 What is measured, in the real workbench (viser server, MuJoCo, mink; nothing stubbed):
 - *step cost*: one control step as the loop runs it -- IK, 50 physics substeps, both camera renders,
@@ -31,6 +31,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import cv2
 import numpy as np
+from report import add_out_option, parse_args, save, settings
 
 from grmg.sim.env import EnvConfig, TabletopEnv
 from workbench.app import Workbench
@@ -184,12 +185,11 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=20, help="latency trials per setting (default 20)")
     parser.add_argument("--seconds", type=float, default=5.0, help="seconds of circular dragging (default 5)")
     parser.add_argument("--no-browser", action="store_true", help="skip the run with headless Chromium")
-    parser.add_argument("--out", help="also write the table to this Markdown file")
-    args = parser.parse_args()
-    table = report(run(args.trials, args.seconds, browser=not args.no_browser))
-    print(table)
-    if args.out:
-        Path(args.out).write_text(f"# Workbench teleop loop ({os.cpu_count()} CPUs)\n\n{table}\n")
+    add_out_option(parser, None)
+    args = parse_args(parser, quick={"trials": 6, "seconds": 3.0})
+    results = run(args.trials, args.seconds, browser=not args.no_browser)
+    md = f"# Workbench teleop loop ({os.cpu_count()} CPUs)\n\n{report(results)}\n"
+    save(args.out, md, {"settings": settings(args), "cpu_count": os.cpu_count(), "results": results})
 
 
 if __name__ == "__main__":
