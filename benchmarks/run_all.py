@@ -64,10 +64,15 @@ BENCHES = (
 # Figures an issue asks for that no script here measures, and why: (issue, figure, reason, only when
 # --quick). Kept by hand: a figure that nothing measures must be named, never filled in.
 NOT_MEASURED = (
-    (5, "goal generator and policy `gpu` configurations on a GPU", "no GPU has been lent to a session", False),
-    (6, "`grmg train policy --stage video` samples/s", "the video-pretraining stage is not in this checkout", False),
-    (5, "goal generator `gpu` configuration on this CPU", "`--quick` leaves it out (its warm-up, one training step and "
-     "a few 128 px goals ran past 5 min and 6.5 GB on the loaded 2 cores); `--full` measures it", True),
+    ("#5, #6", "goal generator and policy `gpu` configurations on a GPU", "no GPU has been lent to a session", False),
+    (
+        "#5",
+        "goal generator `gpu` configuration on this CPU",
+        "`--quick` leaves it out (its warm-up, one training step and "
+        "a few 128 px goals ran past 5 min and 6.5 GB on the loaded 2 cores); `--full` measures it",
+        True,
+    ),
+    ("#6", "`grmg train policy --stage video` samples/s", "the video-pretraining stage is not in this checkout", False),
 )
 
 # Not speed or size: quality figures with their own results files, listed so that nobody looks here.
@@ -78,6 +83,7 @@ QUALITY = ("expert_success.md", "expert_success_hand.md", "policy_learning.md", 
 class Outcome:
     bench: Bench
     seconds: float
+    options: list[str]  # what the script was given after its path
     figures: list[Figure] = field(default_factory=list)
     error: str | None = None  # why the script gave no figures, naming it
 
@@ -92,6 +98,12 @@ def _tail(log: Path, lines: int = 3) -> str:
     return " | ".join(line.strip() for line in text[-lines:] if line.strip()) or "(no output)"
 
 
+def _shown(path: Path) -> str:
+    """A path as seen from the checkout's root (where every script runs) when it lies inside it."""
+    full = path.resolve()
+    return str(full.relative_to(ROOT)) if full.is_relative_to(ROOT) else str(path)
+
+
 def run_bench(bench: Bench, results: Path, quick: bool, timeout_s: float, extra: tuple[str, ...] = ()) -> Outcome:
     """Run one script into ``results`` and read its figures; failures come back as ``error``.
     ``extra`` options go to the script after run_all's own (the tests use it to make one fail)."""
@@ -99,21 +111,26 @@ def run_bench(bench: Bench, results: Path, quick: bool, timeout_s: float, extra:
     log = results / "logs" / f"{bench.name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").unlink(missing_ok=True)  # a stale result must not pass for this run's
-    cmd = [sys.executable, str(HERE / bench.script), "--out", str(out), *(["--quick"] if quick and bench.quick else [])]
+    options = ["--out", _shown(out), *(["--quick"] if quick and bench.quick else []), *extra]
     start = time.perf_counter()
     try:
         with log.open("w") as f:
-            rc = subprocess.run([*cmd, *extra], stdout=f, stderr=subprocess.STDOUT, env=child_env(), cwd=ROOT,
-                                timeout=timeout_s).returncode  # fmt: skip
+            command = [sys.executable, str(HERE / bench.script), *options]
+            proc = subprocess.run(
+                command, stdout=f, stderr=subprocess.STDOUT, env=child_env(), cwd=ROOT, timeout=timeout_s
+            )
     except subprocess.TimeoutExpired:
-        return Outcome(bench, time.perf_counter() - start, error=f"{bench.script} ran past {timeout_s:.0f} s ({log})")
+        error = f"{bench.script} ran past {timeout_s:.0f} s ({_shown(log)})"
+        return Outcome(bench, time.perf_counter() - start, options, error=error)
     seconds = time.perf_counter() - start
-    if rc != 0:
-        return Outcome(bench, seconds, error=f"{bench.script} exited with status {rc}: {_tail(log)} ({log})")
+    if proc.returncode != 0:
+        error = f"{bench.script} exited with status {proc.returncode}: {_tail(log)} ({_shown(log)})"
+        return Outcome(bench, seconds, options, error=error)
     try:
-        return Outcome(bench, seconds, bench.collect(json.loads(out.with_suffix(".json").read_text())))
+        return Outcome(bench, seconds, options, bench.collect(json.loads(out.with_suffix(".json").read_text())))
     except (OSError, ValueError, KeyError, TypeError) as e:
-        return Outcome(bench, seconds, error=f"{bench.script} wrote no usable {out.with_suffix('.json')}: {e!r}")
+        error = f"{bench.script} wrote no usable {_shown(out.with_suffix('.json'))}: {e!r}"
+        return Outcome(bench, seconds, options, error=error)
 
 
 def machine(load_at_start: tuple[float, float, float]) -> dict[str, object]:
@@ -148,8 +165,11 @@ def table(outcomes: list[Outcome]) -> str:
     return "\n".join(lines)
 
 
-def report(outcomes: list[Outcome], info: dict[str, object], quick: bool, note: str, wall_s: float) -> str:
+def report(
+    outcomes: list[Outcome], info: dict[str, object], quick: bool, note: str, wall_s: float, results: Path
+) -> str:
     load = "/".join(f"{x:.2f}" for x in info["load_at_start"])
+    load_end = "/".join(f"{x:.2f}" for x in os.getloadavg())
     mode = "`--quick` where a script has it (same measurement, fewer repetitions)" if quick else "full defaults"
     lines = [
         "# Performance figures",
@@ -158,16 +178,24 @@ def report(outcomes: list[Outcome], info: dict[str, object], quick: bool, note: 
         f"{_commit()}, scripts run with {mode}, in {wall_s / 60:.1f} min.",
         "",
         f"Machine: {info['cores']} cores, {info['cpu']}, torch threads {info['torch_threads']} "
-        f"(OMP_NUM_THREADS=1), load average at start {load} (1/5/15 min).",
+        f"(OMP_NUM_THREADS=1), load average {load} at the start and {load_end} at the end (1/5/15 min).",
     ]
     if note:
         lines += ["", f"Note: {note}"]
-    lines += ["", "Each script's own table, raw JSON and log: `benchmarks/results/run_all/`.", "", table(outcomes)]
+    lines += [
+        "",
+        f"Each script's own table, raw JSON and log: `{_shown(results)}/`. Speed-up: how many times faster than the "
+        "baseline measured in the same run (below 1: slower).",
+        "",
+        table(outcomes),
+    ]
     failed = [o for o in outcomes if o.error]
     if failed:
         lines += ["", "## Failed", ""] + [f"- {o.error}" for o in failed]
     lines += ["", "## Asked for, not measured", ""]
-    lines += [f"- #{issue} {what}: {why}." for issue, what, why, only_quick in NOT_MEASURED if quick or not only_quick]
+    lines += [f"- {issue} {what}: {why}." for issue, what, why, only_quick in NOT_MEASURED if quick or not only_quick]
+    lines += ["", "## Runs", "", "| script | seconds | options |", "|---|---|---|"]
+    lines += [f"| {o.bench.script} | {o.seconds:.0f} | `{' '.join(o.options)}` |" for o in outcomes]
     lines += ["", "Quality figures (not speed or size) are in " + ", ".join(f"`results/{q}`" for q in QUALITY) + "."]
     return "\n".join(lines) + "\n"
 
@@ -189,8 +217,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--full", action="store_true", help="run every script at its own defaults (no --quick)")
     parser.add_argument("--note", default="", help="a line for the report's header (e.g. what else loads the machine)")
     parser.add_argument("--results", type=Path, default=HERE / "results" / "run_all", help="per-script outputs")
-    parser.add_argument("--report", type=Path, help="the table's file (default results/performance.md; with --only "
-                        "RESULTS/subset.md, so that a partial run never replaces the full table)")
+    parser.add_argument(
+        "--report",
+        type=Path,
+        help="the table's file (default results/performance.md; with --only "
+        "RESULTS/subset.md, so that a partial run never replaces the full table)",
+    )
     parser.add_argument("--timeout", type=float, default=1800, help="seconds one script may run (default 1800)")
     args = parser.parse_args(argv)
     if args.list:
@@ -209,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"run_all: FAILED {outcome.error}", file=sys.stderr, flush=True)
         else:
             print(f"    {len(outcome.figures)} figures in {outcome.seconds:.0f} s", flush=True)
-    md = report(outcomes, info, not args.full, args.note, time.perf_counter() - start)
+    md = report(outcomes, info, not args.full, args.note, time.perf_counter() - start, args.results)
     path = args.report or (args.results / "subset.md" if args.only else HERE / "results" / "performance.md")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(md)

@@ -5,6 +5,7 @@ is named and the rest still reported, and a stale result never passes for a new 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -26,8 +27,9 @@ def quick_run(tmp_path_factory) -> tuple[Path, int]:
 
 def rows(md: str) -> dict[str, list[str]]:
     """The report's table as {figure: [value, unit, issue, script, baseline, speed-up]}."""
-    cells = [[c.strip() for c in line.strip("|").split("|")] for line in md.splitlines() if line.startswith("| ")]
-    return {c[0]: c[1:] for c in cells[1:]}
+    block = md.split("| figure |", 1)[1].split("\n\n", 1)[0].splitlines()[2:]  # the rows under the header
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in block]
+    return {c[0]: c[1:] for c in cells}
 
 
 def test_the_table_holds_the_figures_of_the_json_the_script_wrote(quick_run):
@@ -54,10 +56,13 @@ def test_the_table_holds_the_figures_of_the_json_the_script_wrote(quick_run):
 def test_the_header_names_the_machine_and_the_gaps(quick_run):
     md = (quick_run[0] / "subset.md").read_text()
     assert "torch threads 1 (OMP_NUM_THREADS=1)" in md
-    assert "load average at start" in md and "Note: a test run" in md
+    assert re.search(r"load average (\d+\.\d\d/){2}\d+\.\d\d at the start and (\d+\.\d\d/){2}\d+\.\d\d at the end", md)
+    assert "Note: a test run" in md
+    assert f"raw JSON and log: `{quick_run[0]}/`" in md
     assert f"Machine: {__import__('os').cpu_count()} cores" in md
     for issue, what, _, _ in run_all.NOT_MEASURED:
-        assert f"#{issue} {what}" in md
+        assert f"{issue} {what}" in md
+    assert "| text_encoder.py |" in md.split("## Runs")[1]
     assert "## Failed" not in md
 
 
@@ -69,8 +74,10 @@ def test_a_failing_script_is_named_and_the_others_still_reported(quick_run, tmp_
     failed = run_all.run_bench(bench, tmp_path, quick=True, timeout_s=120, extra=("--threads", "zero"))
     assert failed.figures == [] and not stale.exists()
     assert failed.error.startswith("text_encoder.py exited with status 2") and "invalid int value" in failed.error
-    good = run_all.Outcome(bench, 1.0, figures.text_encoder(json.loads((results / "text_encoder.json").read_text())))
-    md = run_all.report([good, failed], run_all.machine((0.0, 0.0, 0.0)), quick=True, note="", wall_s=1.0)
+    good = run_all.Outcome(
+        bench, 1.0, [], figures.text_encoder(json.loads((results / "text_encoder.json").read_text()))
+    )
+    md = run_all.report([good, failed], run_all.machine((0.0, 0.0, 0.0)), True, "", 1.0, tmp_path)
     table = rows(md)
     assert "**not measured: text_encoder.py failed**" in table
     assert sum(1 for cells in table.values() if cells[3] == "text_encoder.py") == 4 + 1
