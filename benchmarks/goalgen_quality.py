@@ -1,7 +1,7 @@
 """Goal image quality of trained goal generators on the same held-out frames, against copying the frame.
 
     MUJOCO_GL=egl python benchmarks/goalgen_quality.py --data DATA --runs NAME=RUN [NAME=RUN ...] \
-        [--samples 96] [--sweep-samples 24] [--name goalgen_cpu_quality]
+        [--samples 96] [--sweep-samples 24] [--out benchmarks/results/goalgen_cpu_quality]
 
 Every run is scored with `grmg.rollout.goal_eval` (the code behind `grmg eval --goal-images`) on the
 same frames of DATA's held-out episodes, next to the trivial generator that returns the current
@@ -25,7 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import torch
-from report import markdown_table, save
+from report import RESULTS, add_out_option, markdown_table, save
 
 from grmg.goalgen import GoalGenerator
 from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
@@ -55,7 +55,7 @@ def main() -> int:
     ap.add_argument("--runs", nargs="+", required=True, metavar="NAME=RUN", help="goal generator runs to compare")
     ap.add_argument("--samples", type=int, default=96, help="held-out frames scored per run (default 96)")
     ap.add_argument("--sweep-samples", type=int, default=24, help="frames for the guidance sweep (0: no sweep)")
-    ap.add_argument("--name", default="goalgen_cpu_quality", help="results/NAME.md and .json (default %(default)s)")
+    add_out_option(ap, RESULTS / "goalgen_cpu_quality")
     args = ap.parse_args()
     torch.set_num_threads(1)
 
@@ -94,7 +94,7 @@ def main() -> int:
                       f"{g['ssim']:.3f}"] for g in r["guidance_sweep"]]  # fmt: skip
             title = f"Guidance sweep: {name}, first {args.sweep_samples} frames"
             md += ["", markdown_table(title, ["text", "image", "MSE", "PSNR dB", "SSIM"], srows)]
-    save(args.name, "\n".join(md), results)
+    save(args.out, "\n".join(md), results)
     return 0
 
 
