@@ -19,7 +19,7 @@ from grmg.policy import Policy, PolicyModel, get_config
 from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.state import to_env_actions
 from grmg.text import get_text_encoder
-from grmg.train import load_checkpoint
+from grmg.train import load_checkpoint, save_model_checkpoint
 from grmg.train.policy_task import PolicyTask, data_config
 
 TINY = get_config("tiny")
@@ -108,6 +108,15 @@ def test_train_checkpoint_act_round_trip(recordings: Path, tmp_path: Path, one_t
     assert policy.config == TINY
     config, weights = load_checkpoint(ckpt)
     assert config["task"] == "policy" and all(torch.equal(policy.model.state_dict()[k], v) for k, v in weights.items())
+    _, older = load_checkpoint(tmp_path / "pre" / "checkpoints" / "step_00000003")
+    from_run = Policy.load(tmp_path / "pre").model.state_dict()  # a run folder: its newest checkpoint
+    assert all(torch.equal(from_run[k], v) for k, v in weights.items())
+    assert any(not torch.equal(from_run[k], v) for k, v in older.items())
+    other = save_model_checkpoint(tmp_path / "gen", {"size": 1}, {"w": torch.zeros(1)}, task="goalgen", step=1)
+    with pytest.raises(ValueError, match=rf"{other}: a 'goalgen' checkpoint, not a policy one"):
+        Policy.load(other)
+    with pytest.raises(FileNotFoundError, match="no checkpoint at"):
+        Policy.load(tmp_path / "nothing-here")
 
     # The T < h path: act on the first T frames of a window equals step T-1 of a full forward.
     sample = PolicyDataset.from_folder(recordings, config=data_config(TINY))[0]

@@ -10,18 +10,17 @@ input but exactly a prefix the model was trained on.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file
 
 from grmg.images import resize_square
 from grmg.policy.config import PolicyConfig
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.model import PolicyModel
 from grmg.policy.state import RAW_STATE_DIM, to_env_actions
+from grmg.train.checkpoint import load_checkpoint
 
 TASK_NAME = "policy"  # the checkpoint's "task" field
 
@@ -65,21 +64,14 @@ class Policy:
         return cls(model, text_encoder, device)
 
     @classmethod
-    def load(cls, folder: str | Path, device: str = "cpu", text_encoder: SentenceEncoder | None = None) -> Policy:
-        """A checkpoint folder (config.json + model.safetensors, as the trainer writes them). Read here
-        directly, so that inference does not depend on the training package."""
-        folder = Path(folder)
-        path = folder / "config.json"
-        try:
-            saved = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ValueError(f"{path}: not a readable checkpoint config ({e})") from e
+    def load(cls, path: str | Path, device: str = "cpu", text_encoder: SentenceEncoder | None = None) -> Policy:
+        """A checkpoint folder, or a run folder (its newest checkpoint), exactly as
+        ``GoalGenerator.from_checkpoint`` reads one: the EMA weights, never pickle. A checkpoint of
+        another model (a goal generator's) is refused with its path and task."""
+        saved, weights = load_checkpoint(path)
         if saved.get("task") != TASK_NAME or not isinstance(saved.get("model"), dict):
-            raise ValueError(f"{path}: not a policy checkpoint (task {saved.get('task')!r}, expected {TASK_NAME!r})")
-        weights = folder / "model.safetensors"
-        if not weights.is_file():
-            raise FileNotFoundError(f"{weights}: checkpoint weights missing")
-        return cls.from_state(saved["model"], load_file(str(weights)), device, text_encoder, source=str(folder))
+            raise ValueError(f"{path}: a {saved.get('task')!r} checkpoint, not a policy one ({TASK_NAME!r})")
+        return cls.from_state(saved["model"], weights, device, text_encoder, source=str(path))
 
     def _text_input(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:
         if instruction not in self._text:

@@ -40,11 +40,10 @@ class GRMGAgentFactory:
 
             from grmg.goalgen import GoalGenerator
             from grmg.policy import Policy
-            from grmg.train.checkpoint import resolve_checkpoint
 
             if self.torch_threads is not None:
                 torch.set_num_threads(self.torch_threads)
-            policy = Policy.load(resolve_checkpoint(self.policy), device=self.device)
+            policy = Policy.load(self.policy, device=self.device)
             goalgen = None
             if policy.config.use_goal_image:
                 if self.goalgen is None:
