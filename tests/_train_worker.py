@@ -1,5 +1,6 @@
-"""The subprocess half of tests/test_train.py: a toy training run that SIGKILLs itself mid-step, or
-runs as one rank under torchrun and saves the weights it ends with."""
+"""The subprocess half of tests/test_train.py and tests/test_policy_ddp.py: a toy training run that
+SIGKILLs itself mid-step, or a toy or tiny-policy run as one rank under torchrun that saves the
+weights it ends with."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from safetensors.torch import save_file
 
-from grmg.train import TrainConfig, Trainer
+from grmg.train import TrainConfig, Trainer, TrainTask
 from grmg.train.toy import ToyRegression
 
 
@@ -42,6 +43,14 @@ class KilledMidStep(ToyRegression):
         return super().loss(model, batch)
 
 
+def policy_run(data: Path, steps: int) -> tuple[TrainTask, TrainConfig]:
+    """The tiny policy's pretrain stage with the loop settings the DDP test compares."""
+    from grmg.policy import get_config
+    from grmg.train.policy_task import PolicyTask
+
+    return PolicyTask(data, get_config("tiny")), toy_config(steps=steps, lr=1e-3, ckpt_every=steps)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("out")
@@ -50,9 +59,16 @@ def main() -> None:
     parser.add_argument("--kill-at", type=int, default=0)
     parser.add_argument("--dropout", type=float, default=0.1)
     parser.add_argument("--weights-dir")
+    parser.add_argument("--policy-data", help="train the tiny policy (pretrain stage) on this recordings folder")
     args = parser.parse_args()
-    task = KilledMidStep(args.kill_at, dropout=args.dropout) if args.kill_at else ToyRegression(dropout=args.dropout)
-    config = toy_config(steps=args.steps, ckpt_every=args.ckpt_every)
+    if args.policy_data:
+        task, config = policy_run(Path(args.policy_data), args.steps)
+    elif args.kill_at:
+        task = KilledMidStep(args.kill_at, dropout=args.dropout)
+        config = toy_config(steps=args.steps, ckpt_every=args.ckpt_every)
+    else:
+        task = ToyRegression(dropout=args.dropout)
+        config = toy_config(steps=args.steps, ckpt_every=args.ckpt_every)
     result = Trainer(task, config, args.out, progress=False).fit()
     if args.weights_dir:
         weights = {f"raw.{k}": v for k, v in result.model.state_dict().items()}

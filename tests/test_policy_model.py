@@ -40,19 +40,19 @@ def make_batch(cfg=TINY, b: int = 3, seed: int = 0) -> dict:
     }
 
 
+def inputs(batch: dict, t: int | None = None) -> tuple:
+    t = t or batch["static"].shape[1]
+    keys = ("static", "wrist", "states")
+    return (*(batch[k][:, :t] for k in keys), batch["goal"], batch["text"], batch["has_text"])
+
+
+def train_kw(batch: dict, t: int | None = None) -> dict:
+    t = t or batch["static"].shape[1]
+    return {"actions": batch["actions"][:, :t], "action_mask": batch["action_mask"][:, :t], "decode_future": True}
+
+
 def run(model: PolicyModel, batch: dict, steps: int | None = None, train_inputs: bool = False) -> PolicyOutput:
-    t = steps or batch["static"].shape[1]
-    kw = {"actions": batch["actions"][:, :t], "action_mask": batch["action_mask"][:, :t]} if train_inputs else {}
-    return model(
-        batch["static"][:, :t],
-        batch["wrist"][:, :t],
-        batch["states"][:, :t],
-        batch["goal"],
-        batch["text"],
-        batch["has_text"],
-        decode_future=train_inputs,
-        **kw,
-    )
+    return model(*inputs(batch, steps), **(train_kw(batch, steps) if train_inputs else {}))
 
 
 def outputs(out: PolicyOutput) -> torch.Tensor:
@@ -98,6 +98,12 @@ def test_z_is_zero_at_inference_and_sampled_in_training(model: PolicyModel) -> N
     sampled = run(model, batch, train_inputs=True)
     assert not torch.allclose(sampled.arm, plain.arm, atol=1e-4)  # z drawn from the posterior
     assert sampled.mu.shape == (3, TINY.history, TINY.latent)
+    # A sample's own noise (the dataset's draw) replaces the generator's: z = mu + noise * sigma.
+    noise = torch.randn(3, TINY.history, TINY.latent)
+    given = [model(*inputs(batch), **train_kw(batch), latent_noise=noise) for _ in range(2)]
+    assert torch.equal(given[0].arm, given[1].arm) and not torch.allclose(given[0].arm, sampled.arm, atol=1e-4)
+    zero = model(*inputs(batch), **train_kw(batch), latent_noise=torch.zeros_like(noise))  # z = mu = 0 here:
+    assert torch.allclose(zero.arm, plain.arm, atol=1e-6)  # the posterior starts as the prior
 
 
 def test_null_text_rows_ignore_the_embedding(model: PolicyModel) -> None:

@@ -12,6 +12,11 @@ frames) is filled by repeating the last frame/zeros and switched off by its mask
 learns from padding. Progress is masked on ``play`` episodes: they chain several tasks, so the
 fraction of the episode elapsed is not the progress of any one of them.
 
+Each sample also carries its cVAE posterior noise, ``latent_noise`` (h, latent) standard normals
+drawn from NumPy's global generator, which the trainer's ``PositionDataset`` seeds from the sample's
+stream position: the noise then belongs to the sample, not to the rank that happens to process it,
+so a DDP run computes exactly what one process computes on the same global batch.
+
 States are returned raw (world frame); expressing them relative to the window's first step is the
 policy's input transform (``grmg.policy``), kept there so training and inference share one code path.
 """
@@ -37,11 +42,12 @@ class PolicyDataConfig:
     chunk: int = 5  # k
     future_offset: int = 3  # the future-image head predicts frame t+3
     goal_range: tuple[int, int] = (1, 25)  # goal frame this many steps after the window, inclusive
+    latent: int = 32  # size of the cVAE noise each sample carries
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.history < 1 or self.chunk < 1 or self.future_offset < 0:
-            raise ValueError(f"history and chunk must be >= 1 and future_offset >= 0; got {self}")
+        if self.history < 1 or self.chunk < 1 or self.latent < 1 or self.future_offset < 0:
+            raise ValueError(f"history, chunk and latent must be >= 1 and future_offset >= 0; got {self}")
         lo, hi = self.goal_range
         if not 1 <= lo <= hi:
             raise ValueError(f"goal_range must satisfy 1 <= lo <= hi; got {self.goal_range}")
@@ -113,6 +119,7 @@ class PolicyDataset(Dataset):
             progress_mask=step_mask & (ep.meta.source != "play"),
             future_mask=step_mask & (steps + f < n),
             goal=chw(ep.frames.get("static", np.array([goal_at]))[0]),
+            latent_noise=np.random.standard_normal((h, cfg.latent)).astype(np.float32),
             instruction=ep.meta.instruction,
             episode=ep.meta.id,
             start=s,

@@ -67,8 +67,16 @@ class ActionCVAE(nn.Module):
         h = self.decoder(x)[:, 2:]
         return self.arm(h), self.gripper(h).squeeze(-1)
 
-    def forward(self, feature: torch.Tensor, chunk: torch.Tensor | None = None, valid: torch.Tensor | None = None):
-        """In training (a true chunk given): z drawn from the posterior by reparameterisation. Otherwise
+    def forward(
+        self,
+        feature: torch.Tensor,
+        chunk: torch.Tensor | None = None,
+        valid: torch.Tensor | None = None,
+        noise: torch.Tensor | None = None,
+    ):
+        """In training (a true chunk given): z drawn from the posterior by reparameterisation, with
+        ``noise`` (N, latent) as its standard-normal draw when given (the dataset's per-sample draw,
+        which keeps a DDP run equal to one process), else a fresh one. Otherwise
         z = 0, the inference path, even when a chunk is given: then the posterior statistics are still
         returned, so a validation loss measures the actions inference would take plus the KL."""
         mu = logvar = None
@@ -76,7 +84,8 @@ class ActionCVAE(nn.Module):
             assert valid is not None
             mu, logvar = self.encode(feature, chunk, valid)
         if self.training and mu is not None and logvar is not None:
-            z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
+            eps = torch.randn_like(mu) if noise is None else noise.to(mu.dtype)
+            z = mu + eps * (0.5 * logvar).exp()
         else:
             z = feature.new_zeros(feature.shape[0], self.latent)
         return (*self.decode(feature, z), mu, logvar)

@@ -1,15 +1,21 @@
 """The policy's training loss (DESIGN.md): SmoothL1(arm) + 0.01 BCE(gripper) + 1.0 KL
 + 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config.
 
-Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk,
-``step_mask`` for the KL, ``future_mask`` for the frames, ``progress_mask`` for progress), so
+Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk and,
+through its first entry, the KL; ``future_mask`` for the frames, ``progress_mask`` for progress), so
 padding past an episode's end never teaches anything and a batch's loss does not depend on how much
-of it is padding. A term whose mask is empty in a batch contributes zero.
+of it is padding. A term whose mask is empty in a batch contributes zero: the video stage's samples
+(no actions) switch the three action terms off that way.
+
+Under DDP each rank holds part of the global batch and DDP averages the ranks' gradients, so a
+per-rank mean would weight a rank's entries by 1 / (its own count). ``count_mean`` (the trainer's
+``mean_over_ranks``) replaces each count by the ranks' mean count, which makes the averaged gradient
+the gradient of the global batch's masked mean: the same loss one process computes on that batch.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import torch
 import torch.nn.functional as F
@@ -21,14 +27,19 @@ from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import normalise_arm
 
 
-def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean of ``values`` over the entries where ``mask`` (broadcast to its shape) is True; 0 if none."""
+def masked_mean(values: torch.Tensor, mask: torch.Tensor, count: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean of ``values`` over the entries where ``mask`` (broadcast to its shape) is True; 0 if none.
+    ``count`` replaces the number of kept entries as the divisor (see the module docstring)."""
     mask = mask.to(values.dtype).expand_as(values)
-    return (values * mask).sum() / mask.sum().clamp(min=1.0)
+    count = mask.sum() if count is None else count
+    return (values * mask).sum() / torch.where(count > 0, count, torch.ones_like(count))
 
 
 def policy_loss(
-    out: PolicyOutput, batch: Mapping[str, torch.Tensor], config: PolicyConfig
+    out: PolicyOutput,
+    batch: Mapping[str, torch.Tensor],
+    config: PolicyConfig,
+    count_mean: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """(total, {term: unweighted value}) for a batch of dataset samples and the model's output on it."""
     if out.mu is None or out.logvar is None or out.future is None:
@@ -36,16 +47,19 @@ def policy_loss(
     actions, action_mask = batch["actions"], batch["action_mask"]
     arm = F.smooth_l1_loss(out.arm, normalise_arm(actions, config), reduction="none")
     grip = F.binary_cross_entropy_with_logits(out.gripper_logit, actions[..., 6], reduction="none")
-    terms = {
-        "arm": masked_mean(arm, action_mask[..., None]),
-        "gripper": masked_mean(grip, action_mask),
-        "kl": masked_mean(kl_to_standard_normal(out.mu, out.logvar), batch["step_mask"]),
-        "progress": masked_mean((out.progress - batch["progress"]).square(), batch["progress_mask"]),
+    masked = {  # term -> (per-entry values, mask); a step's first chunk entry is its own action
+        "arm": (arm, action_mask[..., None]),
+        "gripper": (grip, action_mask),
+        "kl": (kl_to_standard_normal(out.mu, out.logvar), action_mask[..., 0]),
+        "progress": ((out.progress - batch["progress"]).square(), batch["progress_mask"]),
     }
     for cam in ("static", "wrist"):
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)
-        error = (out.future[cam] - target).square().mean((-1, -2))
-        terms[f"future_{cam}"] = masked_mean(error, batch["future_mask"])
+        masked[f"future_{cam}"] = ((out.future[cam] - target).square().mean((-1, -2)), batch["future_mask"])
+    counts = torch.stack([m.expand_as(v).sum().float() for v, m in masked.values()])
+    if count_mean is not None:
+        counts = count_mean(counts)
+    terms = {name: masked_mean(v, m, c) for (name, (v, m)), c in zip(masked.items(), counts, strict=True)}
     weights = {
         "arm": config.w_arm,
         "gripper": config.w_gripper,
@@ -61,7 +75,8 @@ def policy_loss(
 
 def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor]) -> PolicyOutput:
     """The model on a collated training batch (dataset keys plus ``text``/``has_text``), with the true
-    chunks for the cVAE encoder and the future frames decoded. ``model`` may be a DDP wrapper."""
+    chunks for the cVAE encoder, each sample's own posterior noise when the batch carries it, and the
+    future frames decoded. ``model`` may be a DDP wrapper."""
     return model(
         batch["static"],
         batch["wrist"],
@@ -71,5 +86,6 @@ def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor]) -> P
         batch["has_text"],
         actions=batch["actions"],
         action_mask=batch["action_mask"],
+        latent_noise=batch.get("latent_noise"),
         decode_future=True,
     )

@@ -88,11 +88,13 @@ class PolicyModel(nn.Module):
         has_text: torch.Tensor,
         actions: torch.Tensor | None = None,
         action_mask: torch.Tensor | None = None,
+        latent_noise: torch.Tensor | None = None,
         decode_future: bool = False,
     ) -> PolicyOutput:
         """static, wrist (B, T, 3, S, S) uint8; states (B, T, 15) raw; goal (B, 3, S, S) uint8;
         text (B, 384) pooled embeddings; has_text (B,) bool; actions (B, T, k, 7) env actions and
-        action_mask (B, T, k) only in training (they feed the cVAE encoder)."""
+        action_mask (B, T, k) only in training (they feed the cVAE encoder); latent_noise (B, T, latent)
+        optionally the cVAE's standard-normal draws."""
         cfg, (b, t) = self.config, static.shape[:2]
         if t > cfg.history:
             raise ValueError(f"history of {t} steps is longer than the model's h={cfg.history}")
@@ -112,9 +114,9 @@ class PolicyModel(nn.Module):
         if cfg.use_goal_image:
             x = torch.cat([self.images(static_goal[:, t], "static") + self.goal_emb, x], 1)
         h = self.trunk(x, self.mask(t, x.device))[:, self.layout.goal_tokens :].unflatten(1, (t, -1))
-        return self._heads(h, actions, action_mask, decode_future)
+        return self._heads(h, actions, action_mask, latent_noise, decode_future)
 
-    def _heads(self, h: torch.Tensor, actions, action_mask, decode_future: bool) -> PolicyOutput:
+    def _heads(self, h: torch.Tensor, actions, action_mask, latent_noise, decode_future: bool) -> PolicyOutput:
         b, t = h.shape[:2]
         act = h[:, :, self.layout.index("act").start].flatten(0, 1)
         chunk = valid = None
@@ -122,7 +124,8 @@ class PolicyModel(nn.Module):
             assert action_mask is not None
             chunk = torch.cat([normalise_arm(actions, self.config), 2 * actions[..., 6:] - 1], -1).flatten(0, 1)
             valid = action_mask.flatten(0, 1)
-        arm, grip, mu, logvar = self.action_head(act, chunk, valid)
+        noise = None if latent_noise is None else latent_noise.flatten(0, 1)
+        arm, grip, mu, logvar = self.action_head(act, chunk, valid, noise)
         unflat = lambda v: None if v is None else v.unflatten(0, (b, t))  # noqa: E731
         future = None
         if decode_future:

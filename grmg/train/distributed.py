@@ -64,6 +64,14 @@ def all_reduce_mean(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
     return values
 
 
+def mean_over_ranks(values: torch.Tensor) -> torch.Tensor:
+    """``all_reduce_mean`` over the current process group, whoever created it; the identity without
+    one. For losses that must normalise by a global count (grmg/policy/losses.py)."""
+    if not (dist.is_available() and dist.is_initialized()):
+        return values
+    return all_reduce_mean(values, DistInfo(world_size=dist.get_world_size()))
+
+
 def barrier(info: DistInfo) -> None:
     if info.distributed:
         dist.barrier()

@@ -32,6 +32,7 @@ from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.model import PolicyModel
 from grmg.train.checkpoint import load_checkpoint
 from grmg.train.config import TrainConfig
+from grmg.train.distributed import mean_over_ranks
 from grmg.train.task import TrainTask
 
 STAGE_ANNOTATIONS = {"pretrain": WITH_ACTIONS, "finetune": ("full",)}
@@ -44,6 +45,7 @@ def data_config(config: PolicyConfig, seed: int = 0) -> PolicyDataConfig:
         history=config.history,
         chunk=config.chunk,
         future_offset=config.future_offset,
+        latent=config.latent,
         seed=seed,
     )
 
@@ -102,7 +104,8 @@ class PolicyTask(TrainTask):
         return batch
 
     def loss(self, model: nn.Module, batch: Mapping[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        total, terms = policy_loss(training_forward(model, batch), batch, self.config)  # type: ignore[arg-type]
+        out = training_forward(model, batch)  # type: ignore[arg-type]
+        total, terms = policy_loss(out, batch, self.config, count_mean=mean_over_ranks)
         return total, {k: v.detach() for k, v in terms.items()}
 
 
