@@ -57,8 +57,10 @@ def test_stages_select_their_episodes(recordings: Path) -> None:
     assert pretrain.config == data_config(TINY)
     scarce = PolicyTask(recordings, TINY, stage="pretrain", fraction=0.1).dataset()
     assert annotations(scarce) == ["full", "full", "full", "no_text"]  # one episode per task: ceil keeps it
+    video = PolicyTask(recordings, TINY, stage="video").dataset()  # every episode, the hand video too
+    assert annotations(video) == ["full", "full", "full", "no_action", "no_text"]
     with pytest.raises(ValueError, match="unknown policy training stage"):
-        PolicyTask(recordings, TINY, stage="video")
+        PolicyTask(recordings, TINY, stage="play")
 
 
 def test_collate_embeds_text_and_nulls_the_empty_instruction(recordings: Path) -> None:

@@ -8,6 +8,9 @@ from pathlib import Path
 _DESCRIPTION = """\
 Train the multi-modal goal-conditioned policy on the episodes of a recordings folder.
 
+  --stage video      every episode with frames, no_action videos (hand, imported) included: the
+                     future-frame and progress objectives only (state and actions zeroed, the action
+                     loss masked out); pretrain or finetune then start from it with --init
   --stage pretrain   every episode with actions (full and no_text; no_text ones get the null text)
   --stage finetune   only fully-annotated episodes; start it from a pretrained run with --init
 
@@ -76,13 +79,14 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 def register(models: argparse._SubParsersAction) -> None:
     p = models.add_parser(
         "policy",
-        help="train the goal-conditioned policy (pretrain on all action data, finetune on labelled data)",
+        help="train the goal-conditioned policy (video pretraining, pretrain on action data, finetune on labelled)",
         description=_DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--data", required=True, type=Path, metavar="DIR", help="recordings folder")
     p.add_argument("--out", required=True, type=Path, metavar="CKPT", help="run folder for the log and checkpoints")
-    p.add_argument("--stage", choices=["pretrain", "finetune"], default="pretrain", help="which data (above)")
+    stages = ["video", "pretrain", "finetune"]
+    p.add_argument("--stage", choices=stages, default="pretrain", help="which data and objectives (above)")
     p.add_argument("--init", type=Path, metavar="CKPT", help="start from this checkpoint's (or run's) weights")
     p.add_argument("--config", choices=["tiny", "cpu", "gpu"], default="cpu", help="model size (default cpu)")
     p.add_argument("--fraction", type=float, default=1.0, help="share of each task's full episodes (default 1)")

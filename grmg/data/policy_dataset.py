@@ -1,4 +1,5 @@
-"""Policy samples (DESIGN.md, "Policy"): windows of ``h`` steps from every episode with actions.
+"""Policy samples (DESIGN.md, "Policy"): windows of ``h`` steps from every episode with actions
+(or, with ``use_actions=False``, the video stage's: every episode with frames).
 
 Per window step ``t`` (episode frame ``s + t``) a sample holds both cameras, the raw state, the
 action chunk ``a[s+t : s+t+k]``, the frames ``s+t+3`` that the future-image head predicts, and the
@@ -11,6 +12,14 @@ episode. Anything that would lie past the end (steps of a short episode, chunk e
 frames) is filled by repeating the last frame/zeros and switched off by its mask, so a loss never
 learns from padding. Progress is masked on ``play`` episodes: they chain several tasks, so the
 fraction of the episode elapsed is not the progress of any one of them.
+
+Video samples (``use_actions=False``, ``grmg train policy --stage video``) come from every episode,
+``no_action`` ones and hand or imported videos included, and are the same windows with the robot
+taken out: the state is a constant (a motionless arm at the origin, gripper closed, whose relative
+state is what every window's first step has, so the state token carries nothing), the actions are
+zeros and ``action_mask`` is all False, which switches the action and KL terms of the loss off. An
+episode's real actions, where it has them, are not served at all. What remains to learn is what
+needs no actions: the future frames from the cameras and progress from the frame index.
 
 Each sample also carries its cVAE posterior noise, ``latent_noise`` (h, latent) standard normals
 drawn from NumPy's global generator, which the trainer's ``PositionDataset`` seeds from the sample's
@@ -32,7 +41,12 @@ from torch.utils.data import Dataset
 from grmg.data.frames import EpisodeData, load_folder
 from grmg.data.goalgen_dataset import chw
 from grmg.data.selection import WITH_ACTIONS, Selection
-from grmg.episodes.channels import CAMERAS
+from grmg.episodes.channels import ACTION_DIM, CAMERAS, STATE_DIM
+from grmg.episodes.schema import ANNOTATIONS
+
+# The video samples' state: EE at the origin, identity orientation (w, x, y, z), gripper closed, joints 0.
+STILL_STATE = np.zeros(STATE_DIM, dtype=np.float32)
+STILL_STATE[3] = 1.0
 
 
 @dataclass(frozen=True)
@@ -43,6 +57,7 @@ class PolicyDataConfig:
     future_offset: int = 3  # the future-image head predicts frame t+3
     goal_range: tuple[int, int] = (1, 25)  # goal frame this many steps after the window, inclusive
     latent: int = 32  # size of the cVAE noise each sample carries
+    use_actions: bool = True  # False: video samples (above)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -61,7 +76,7 @@ class PolicyDataset(Dataset):
         skipped: list[tuple[Path, str]] | None = None,
     ) -> None:
         no_actions = [e.meta.id for e in episodes if e.actions is None or e.states is None]
-        if no_actions:
+        if no_actions and config.use_actions:
             raise ValueError(f"policy training needs actions and states; episodes without: {no_actions[:5]}")
         self.episodes = episodes
         self.config = config
@@ -80,10 +95,11 @@ class PolicyDataset(Dataset):
         cache_dir: str | Path | None = None,
         progress: bool = False,
     ) -> PolicyDataset:
-        """Every selected episode with actions; ``cache_dir`` None decodes JPEGs on every access."""
+        """Every selected episode with actions (with frames, for video samples); ``cache_dir`` None
+        decodes JPEGs on every access."""
         selection = selection or Selection()
-        size = config.image_size
-        episodes, skipped = load_folder(folder, selection, WITH_ACTIONS, size, CAMERAS, cache_dir, progress)
+        allowed = WITH_ACTIONS if config.use_actions else ANNOTATIONS
+        episodes, skipped = load_folder(folder, selection, allowed, config.image_size, CAMERAS, cache_dir, progress)
         return cls(episodes, config, skipped)
 
     def __len__(self) -> int:
@@ -94,7 +110,6 @@ class PolicyDataset(Dataset):
         e, s = (int(x) for x in self.index[i])
         ep = self.episodes[e]
         n, h, k, f = ep.length, cfg.history, cfg.chunk, cfg.future_offset
-        assert ep.actions is not None and ep.states is not None
         steps = s + np.arange(h)
         step_mask = steps < n
         last = min(s + h - 1, n - 1)
@@ -106,12 +121,19 @@ class PolicyDataset(Dataset):
             sample[cam] = frames[:h]
             sample[f"future_{cam}"] = frames[f : f + h]
         chunk_steps = steps[:, None] + np.arange(k)[None, :]
-        action_mask = chunk_steps < n
-        actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
+        if cfg.use_actions:
+            assert ep.actions is not None and ep.states is not None
+            action_mask = chunk_steps < n
+            actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
+            states = ep.states[np.minimum(steps, n - 1)]
+        else:
+            action_mask = np.zeros((h, k), dtype=bool)
+            actions = np.zeros((h, k, ACTION_DIM), dtype=np.float32)
+            states = np.tile(STILL_STATE, (h, 1))
         lo, hi = cfg.goal_range
         goal_at = min(last + int(np.random.default_rng([cfg.seed, i]).integers(lo, hi + 1)), n - 1)
         sample.update(
-            states=ep.states[np.minimum(steps, n - 1)],
+            states=states,
             actions=actions.astype(np.float32),
             action_mask=action_mask,
             step_mask=step_mask,

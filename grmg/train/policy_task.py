@@ -1,7 +1,11 @@
-"""Training the policy on the shared loop: its two data stages, the text input and the loss.
+"""Training the policy on the shared loop: its data stages, the text input and the loss.
 
-Stages (DESIGN.md, "Partial annotation"; GR-MG trains the policy in two steps):
+Stages (DESIGN.md, "Partial annotation"; GR-MG trains the policy in two steps, after initialising it
+from video pretraining):
 
+- ``video``: every episode with frames, ``no_action`` ones (hand and imported videos) included, as
+  video samples (``PolicyDataset``): no state, no actions, so only the future-frame and progress
+  terms train; its checkpoint is an ordinary policy checkpoint that the other stages ``--init`` from;
 - ``pretrain``: every episode with actions, ``full`` and ``no_text``; the empty instruction of a
   ``no_text`` episode reaches the model as its learned null text token;
 - ``finetune``: only the fully-annotated episodes, usually from ``--init`` (a pretrained checkpoint).
@@ -25,6 +29,7 @@ from torch.utils.data import Dataset, default_collate
 
 from grmg.data import PolicyDataConfig, PolicyDataset, Selection
 from grmg.data.selection import WITH_ACTIONS
+from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
 from grmg.policy.inference import TASK_NAME
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
@@ -35,17 +40,19 @@ from grmg.train.config import TrainConfig
 from grmg.train.distributed import mean_over_ranks
 from grmg.train.task import TrainTask
 
-STAGE_ANNOTATIONS = {"pretrain": WITH_ACTIONS, "finetune": ("full",)}
+STAGE_ANNOTATIONS = {"video": ANNOTATIONS, "pretrain": WITH_ACTIONS, "finetune": ("full",)}
 
 
-def data_config(config: PolicyConfig, seed: int = 0) -> PolicyDataConfig:
-    """The dataset shape a model config needs: one source for image size, h, k and the future offset."""
+def data_config(config: PolicyConfig, seed: int = 0, use_actions: bool = True) -> PolicyDataConfig:
+    """The dataset shape a model config needs: one source for image size, h, k and the future offset.
+    ``use_actions=False`` gives the video stage's samples."""
     return PolicyDataConfig(
         image_size=config.image_size,
         history=config.history,
         chunk=config.chunk,
         future_offset=config.future_offset,
         latent=config.latent,
+        use_actions=use_actions,
         seed=seed,
     )
 
@@ -88,7 +95,8 @@ class PolicyTask(TrainTask):
         return model
 
     def dataset(self) -> Dataset:
-        ds = PolicyDataset.from_folder(self.data, self.selection, data_config(self.config), self.cache_dir)
+        shape = data_config(self.config, use_actions=self.stage != "video")
+        ds = PolicyDataset.from_folder(self.data, self.selection, shape, self.cache_dir)
         for path, why in ds.skipped:
             print(f"skipped {path}: {why}")
         if len(ds) == 0:
