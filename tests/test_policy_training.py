@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from _policy_fit import fit_batch, handful
 from torch.utils.data import Subset
 
 from grmg.cli import main as cli_main
 from grmg.data import PolicyDataset
 from grmg.datagen import GenerateConfig, generate
-from grmg.policy import Policy, PolicyModel, get_config
-from grmg.policy.losses import policy_loss, training_forward
+from grmg.policy import Policy, get_config
 from grmg.policy.state import to_env_actions
 from grmg.text import get_text_encoder
 from grmg.train import load_checkpoint, save_model_checkpoint
@@ -78,19 +78,7 @@ def test_collate_embeds_text_and_nulls_the_empty_instruction(recordings: Path) -
 
 
 def test_tiny_model_overfits_a_handful_of_windows(recordings: Path, one_thread) -> None:
-    task = PolicyTask(recordings, TINY, stage="pretrain")
-    ds = task.dataset()
-    batch = task.collate([ds[i] for i in range(0, len(ds), max(1, len(ds) // 6))][:6])
-    torch.manual_seed(0)
-    model = PolicyModel(TINY)
-    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
-    history = []
-    for _ in range(150):
-        total, terms = policy_loss(training_forward(model, batch), batch, TINY)
-        opt.zero_grad()
-        total.backward()
-        opt.step()
-        history.append({"total": total.item(), **{k: v.item() for k, v in terms.items()}})
+    history = fit_batch(TINY, handful(PolicyTask(recordings, TINY, stage="pretrain")), steps=150)
     first, last = history[0], history[-1]
     assert last["total"] < first["total"] / 5
     assert last["arm"] < first["arm"] / 20 and last["gripper"] < first["gripper"] / 5

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from _policy_fit import fit_batch, handful
 
 from grmg.cli import main as cli_main
 from grmg.datagen import GenerateConfig, generate
@@ -54,11 +55,6 @@ def one_thread():
     torch.set_num_threads(before)
 
 
-def batch_of(task: PolicyTask, count: int = 6) -> dict:
-    ds = task.dataset()
-    return task.collate([ds[i] for i in range(0, len(ds), max(1, len(ds) // count))][:count])
-
-
 def test_video_stage_takes_no_action_episodes_and_its_loss_falls(videos: Path) -> None:
     with pytest.raises(ValueError, match="no episodes with annotation full, no_text"):
         PolicyTask(videos, TINY, stage="pretrain").dataset()
@@ -67,18 +63,9 @@ def test_video_stage_takes_no_action_episodes_and_its_loss_falls(videos: Path) -
     assert {e.meta.annotation for e in ds.episodes} == {"no_action"} and len(ds.episodes) == 5
     assert sorted(e.meta.embodiment for e in ds.episodes) == ["hand"] * 4 + ["video"]
     assert any(e.states is None for e in ds.episodes)
-    batch = batch_of(task)
+    batch = handful(task)
     assert not batch["action_mask"].any() and batch["progress_mask"].any() and batch["future_mask"].any()
-    torch.manual_seed(0)
-    model = PolicyModel(TINY).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
-    history = []
-    for _ in range(60):
-        total, terms = policy_loss(training_forward(model, batch), batch, TINY)
-        opt.zero_grad()
-        total.backward()
-        opt.step()
-        history.append({"total": total.item(), **{k: v.item() for k, v in terms.items()}})
+    history = fit_batch(TINY, batch, steps=60)
     first, last = history[0], history[-1]
     assert all(h[k] == 0.0 for h in history for k in ACTION_TERMS)
     assert last["total"] < first["total"] / 2
@@ -89,7 +76,7 @@ def test_video_samples_ignore_actions_and_states(demos: Path) -> None:
     """On episodes that do have actions, the video stage serves none (zeros, masked, and one constant
     state), and perturbing a video batch's actions leaves its loss and every gradient unchanged, while
     the same perturbation moves the pretrain stage's loss (control)."""
-    video, pretrain = (batch_of(PolicyTask(demos, TINY, stage=s)) for s in ("video", "pretrain"))
+    video, pretrain = (handful(PolicyTask(demos, TINY, stage=s)) for s in ("video", "pretrain"))
     assert video["episode"] == pretrain["episode"] and torch.equal(video["static"], pretrain["static"])
     assert (video["actions"] == 0).all() and not video["action_mask"].any()
     assert (video["states"] == video["states"][:1, :1]).all()  # one constant state: no robot information

@@ -6,6 +6,20 @@ step's [ACT] feature and proposes a posterior ``N(mu, sigma^2)`` over a latent z
 (feature, z) to the chunk, and a KL term pulls the posterior towards N(0, I). At inference there is
 no chunk to encode and z = 0, the prior's mean, which gives one deterministic chunk.
 
+Why the KL collapses (to ~1e-4, benchmarks/results/policy_learning.md) on the scripted expert's data,
+and why that is expected rather than a bug: z earns its KL only by predicting what the [ACT] feature
+cannot. The expert is a deterministic controller of the scene state, and what varies between its
+episodes (speed, approach height) is visible in the h observed steps, so the chunk is almost a
+function of the feature; the decoder reaches the same reconstruction with z ignored, and the
+optimum of "reconstruction + KL" is then the posterior equal to the prior, KL = 0 (posterior
+collapse is the correct answer for a unimodal p(chunk | observation)). The scales make it stronger
+still: the arm term is a SmoothL1 mean of order 0.01-0.1 in scaled units, while one bit in z costs
+ln 2 = 0.69 nats of KL at weight 1, so even a real two-way choice pays off only if knowing it cuts
+the arm loss by more than 0.69, several times the whole loss. Only data whose next actions are
+ambiguous given the observation by a large margin (play, teleop with several ways to do a task) can
+keep the KL up; at these loss weights the head otherwise acts as a deterministic chunk regressor,
+which is also what inference (z = 0) uses.
+
 Both sides are small transformers over a handful of tokens:
 encoder ``[CLS, feature, a_1..a_k]`` (padded chunk entries masked out) -> CLS -> (mu, logvar);
 decoder ``[z, feature, q_1..q_k]`` -> the k query outputs -> arm (6) and gripper logit (1).

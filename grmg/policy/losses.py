@@ -35,19 +35,17 @@ def masked_mean(values: torch.Tensor, mask: torch.Tensor, count: torch.Tensor | 
     return (values * mask).sum() / torch.where(count > 0, count, torch.ones_like(count))
 
 
-def policy_loss(
-    out: PolicyOutput,
-    batch: Mapping[str, torch.Tensor],
-    config: PolicyConfig,
-    count_mean: Callable[[torch.Tensor], torch.Tensor] | None = None,
-) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """(total, {term: unweighted value}) for a batch of dataset samples and the model's output on it."""
+def masked_terms(
+    out: PolicyOutput, batch: Mapping[str, torch.Tensor], config: PolicyConfig
+) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """{term: (per-entry values, mask)}: what ``policy_loss`` averages, for callers that pool the
+    entries of many batches (a held-out evaluation) instead of averaging per batch."""
     if out.mu is None or out.logvar is None or out.future is None:
         raise ValueError("policy_loss needs the posterior and future frames: pass actions and decode_future")
     actions, action_mask = batch["actions"], batch["action_mask"]
     arm = F.smooth_l1_loss(out.arm, normalise_arm(actions, config), reduction="none")
     grip = F.binary_cross_entropy_with_logits(out.gripper_logit, actions[..., 6], reduction="none")
-    masked = {  # term -> (per-entry values, mask); a step's first chunk entry is its own action
+    masked = {  # a step's first chunk entry is its own action: present iff the step has actions
         "arm": (arm, action_mask[..., None]),
         "gripper": (grip, action_mask),
         "kl": (kl_to_standard_normal(out.mu, out.logvar), action_mask[..., 0]),
@@ -56,6 +54,17 @@ def policy_loss(
     for cam in ("static", "wrist"):
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)
         masked[f"future_{cam}"] = ((out.future[cam] - target).square().mean((-1, -2)), batch["future_mask"])
+    return masked
+
+
+def policy_loss(
+    out: PolicyOutput,
+    batch: Mapping[str, torch.Tensor],
+    config: PolicyConfig,
+    count_mean: Callable[[torch.Tensor], torch.Tensor] | None = None,
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """(total, {term: unweighted value}) for a batch of dataset samples and the model's output on it."""
+    masked = masked_terms(out, batch, config)
     counts = torch.stack([m.expand_as(v).sum().float() for v, m in masked.values()])
     if count_mean is not None:
         counts = count_mean(counts)
