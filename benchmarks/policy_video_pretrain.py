@@ -79,9 +79,11 @@ def make_data(work: Path, args: argparse.Namespace) -> dict[str, int]:
     return sizes
 
 
-def train(data: Path, run: Path, stage: str, steps: int, seed: int, batch_size: int, init: Path | None = None) -> dict:
-    """One SMALL run of ``stage`` on the recordings folder ``data`` into ``run``; its wall time and last log line."""
-    task = PolicyTask(data, SMALL, stage=stage, init=init, cache_dir=default_cache_dir(data))
+def train(
+    data: Path, run: Path, stage: str, steps: int, seed: int, batch_size: int, init: Path | None = None, model=SMALL
+) -> dict:
+    """One run of ``stage`` on the recordings folder ``data`` into ``run``; its wall time and last log line."""
+    task = PolicyTask(data, model, stage=stage, init=init, cache_dir=default_cache_dir(data))
     config = TrainConfig(
         steps=steps,
         batch_size=batch_size,

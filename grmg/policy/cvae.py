@@ -15,10 +15,11 @@ optimum of "reconstruction + KL" is then the posterior equal to the prior, KL = 
 collapse is the correct answer for a unimodal p(chunk | observation)). The scales make it stronger
 still: the arm term is a SmoothL1 mean of order 0.01-0.1 in scaled units, while one bit in z costs
 ln 2 = 0.69 nats of KL at weight 1, so even a real two-way choice pays off only if knowing it cuts
-the arm loss by more than 0.69, several times the whole loss. Only data whose next actions are
-ambiguous given the observation by a large margin (play, teleop with several ways to do a task) can
-keep the KL up; at these loss weights the head otherwise acts as a deterministic chunk regressor,
-which is also what inference (z = 0) uses.
+the arm loss by more than 0.69, ten or more times the whole loss. Only data whose next actions are
+ambiguous given the observation by a large margin (teleop with several ways to do a task) could
+keep the KL up, and at these weights not even play data does (benchmarks/results/policy_kl_play.md:
+KL ~2e-7 on play as on expert data; with w_kl = 0.01 it rises to ~1e-2 nats, 50% more on play). The
+head acts as a deterministic chunk regressor, which is also what inference (z = 0) uses.
 
 Both sides are small transformers over a handful of tokens:
 encoder ``[CLS, feature, a_1..a_k]`` (padded chunk entries masked out) -> CLS -> (mu, logvar);
