@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from _policy_fit import fit_batch, handful
 from torch.utils.data import Subset
 
 from grmg.cli import main as cli_main
 from grmg.data import PolicyDataset
 from grmg.datagen import GenerateConfig, generate
-from grmg.policy import Policy, PolicyModel, get_config
-from grmg.policy.losses import policy_loss, training_forward
+from grmg.policy import Policy, get_config
 from grmg.policy.state import to_env_actions
 from grmg.text import get_text_encoder
-from grmg.train import load_checkpoint
+from grmg.train import load_checkpoint, save_model_checkpoint
 from grmg.train.policy_task import PolicyTask, data_config
 
 TINY = get_config("tiny")
@@ -57,8 +57,10 @@ def test_stages_select_their_episodes(recordings: Path) -> None:
     assert pretrain.config == data_config(TINY)
     scarce = PolicyTask(recordings, TINY, stage="pretrain", fraction=0.1).dataset()
     assert annotations(scarce) == ["full", "full", "full", "no_text"]  # one episode per task: ceil keeps it
+    video = PolicyTask(recordings, TINY, stage="video").dataset()  # every episode, the hand video too
+    assert annotations(video) == ["full", "full", "full", "no_action", "no_text"]
     with pytest.raises(ValueError, match="unknown policy training stage"):
-        PolicyTask(recordings, TINY, stage="video")
+        PolicyTask(recordings, TINY, stage="play")
 
 
 def test_collate_embeds_text_and_nulls_the_empty_instruction(recordings: Path) -> None:
@@ -76,19 +78,7 @@ def test_collate_embeds_text_and_nulls_the_empty_instruction(recordings: Path) -
 
 
 def test_tiny_model_overfits_a_handful_of_windows(recordings: Path, one_thread) -> None:
-    task = PolicyTask(recordings, TINY, stage="pretrain")
-    ds = task.dataset()
-    batch = task.collate([ds[i] for i in range(0, len(ds), max(1, len(ds) // 6))][:6])
-    torch.manual_seed(0)
-    model = PolicyModel(TINY)
-    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
-    history = []
-    for _ in range(150):
-        total, terms = policy_loss(training_forward(model, batch), batch, TINY)
-        opt.zero_grad()
-        total.backward()
-        opt.step()
-        history.append({"total": total.item(), **{k: v.item() for k, v in terms.items()}})
+    history = fit_batch(TINY, handful(PolicyTask(recordings, TINY, stage="pretrain")), steps=150)
     first, last = history[0], history[-1]
     assert last["total"] < first["total"] / 5
     assert last["arm"] < first["arm"] / 20 and last["gripper"] < first["gripper"] / 5
@@ -108,6 +98,15 @@ def test_train_checkpoint_act_round_trip(recordings: Path, tmp_path: Path, one_t
     assert policy.config == TINY
     config, weights = load_checkpoint(ckpt)
     assert config["task"] == "policy" and all(torch.equal(policy.model.state_dict()[k], v) for k, v in weights.items())
+    _, older = load_checkpoint(tmp_path / "pre" / "checkpoints" / "step_00000003")
+    from_run = Policy.load(tmp_path / "pre").model.state_dict()  # a run folder: its newest checkpoint
+    assert all(torch.equal(from_run[k], v) for k, v in weights.items())
+    assert any(not torch.equal(from_run[k], v) for k, v in older.items())
+    other = save_model_checkpoint(tmp_path / "gen", {"size": 1}, {"w": torch.zeros(1)}, task="goalgen", step=1)
+    with pytest.raises(ValueError, match=rf"{other}: a 'goalgen' checkpoint, not a policy one"):
+        Policy.load(other)
+    with pytest.raises(FileNotFoundError, match="no checkpoint at"):
+        Policy.load(tmp_path / "nothing-here")
 
     # The T < h path: act on the first T frames of a window equals step T-1 of a full forward.
     sample = PolicyDataset.from_folder(recordings, config=data_config(TINY))[0]

@@ -6,6 +6,21 @@ step's [ACT] feature and proposes a posterior ``N(mu, sigma^2)`` over a latent z
 (feature, z) to the chunk, and a KL term pulls the posterior towards N(0, I). At inference there is
 no chunk to encode and z = 0, the prior's mean, which gives one deterministic chunk.
 
+Why the KL collapses (to ~1e-4, benchmarks/results/policy_learning.md) on the scripted expert's data,
+and why that is expected rather than a bug: z earns its KL only by predicting what the [ACT] feature
+cannot. The expert is a deterministic controller of the scene state, and what varies between its
+episodes (speed, approach height) is visible in the h observed steps, so the chunk is almost a
+function of the feature; the decoder reaches the same reconstruction with z ignored, and the
+optimum of "reconstruction + KL" is then the posterior equal to the prior, KL = 0 (posterior
+collapse is the correct answer for a unimodal p(chunk | observation)). The scales make it stronger
+still: the arm term is a SmoothL1 mean of order 0.01-0.1 in scaled units, while one bit in z costs
+ln 2 = 0.69 nats of KL at weight 1, so even a real two-way choice pays off only if knowing it cuts
+the arm loss by more than 0.69, ten or more times the whole loss. Only data whose next actions are
+ambiguous given the observation by a large margin (teleop with several ways to do a task) could
+keep the KL up, and at these weights not even play data does (benchmarks/results/policy_kl_play.md:
+KL ~2e-7 on play as on expert data; with w_kl = 0.01 it rises to ~1e-2 nats, 50% more on play). The
+head acts as a deterministic chunk regressor, which is also what inference (z = 0) uses.
+
 Both sides are small transformers over a handful of tokens:
 encoder ``[CLS, feature, a_1..a_k]`` (padded chunk entries masked out) -> CLS -> (mu, logvar);
 decoder ``[z, feature, q_1..q_k]`` -> the k query outputs -> arm (6) and gripper logit (1).
@@ -67,8 +82,16 @@ class ActionCVAE(nn.Module):
         h = self.decoder(x)[:, 2:]
         return self.arm(h), self.gripper(h).squeeze(-1)
 
-    def forward(self, feature: torch.Tensor, chunk: torch.Tensor | None = None, valid: torch.Tensor | None = None):
-        """In training (a true chunk given): z drawn from the posterior by reparameterisation. Otherwise
+    def forward(
+        self,
+        feature: torch.Tensor,
+        chunk: torch.Tensor | None = None,
+        valid: torch.Tensor | None = None,
+        noise: torch.Tensor | None = None,
+    ):
+        """In training (a true chunk given): z drawn from the posterior by reparameterisation, with
+        ``noise`` (N, latent) as its standard-normal draw when given (the dataset's per-sample draw,
+        which keeps a DDP run equal to one process), else a fresh one. Otherwise
         z = 0, the inference path, even when a chunk is given: then the posterior statistics are still
         returned, so a validation loss measures the actions inference would take plus the KL."""
         mu = logvar = None
@@ -76,7 +99,8 @@ class ActionCVAE(nn.Module):
             assert valid is not None
             mu, logvar = self.encode(feature, chunk, valid)
         if self.training and mu is not None and logvar is not None:
-            z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
+            eps = torch.randn_like(mu) if noise is None else noise.to(mu.dtype)
+            z = mu + eps * (0.5 * logvar).exp()
         else:
             z = feature.new_zeros(feature.shape[0], self.latent)
         return (*self.decode(feature, z), mu, logvar)

@@ -41,11 +41,10 @@ class GRMGAgentFactory:
             from grmg.goalgen import GoalGenerator
             from grmg.policy import Policy
             from grmg.pretrained import resolve
-            from grmg.train.checkpoint import resolve_checkpoint
 
             if self.torch_threads is not None:
                 torch.set_num_threads(self.torch_threads)
-            policy = Policy.load(resolve_checkpoint(resolve(self.policy, "policy")), device=self.device)
+            policy = Policy.load(resolve(self.policy, "policy"), device=self.device)
             goalgen = None
             if policy.config.use_goal_image:
                 if self.goalgen is None:
