@@ -1,0 +1,52 @@
+"""The paper's Table II on our benchmark: goal images generated with and without the progress
+sentence in the prompt, scored by MSE, PSNR and SSIM against the true frame N steps ahead.
+
+    MUJOCO_GL=egl python benchmarks/experiments/goal_images.py --scale tiny [--seeds N] [--work DIR]
+
+Per seed: expert demonstrations of A-C and of the held-out variant D (`grmg data generate`), two goal
+generators on the A-C data (`grmg train goalgen`, with and without `--no-progress`; the same runs the
+ablations experiment uses when --work is shared), each scored with `grmg eval --goal-images` on the
+held-out episodes of the A-C folder and on every D episode. The prompt's progress is the true one
+(its bin), as in training. Writes benchmarks/results/experiments/goal_images.{json,md}.
+"""
+
+from __future__ import annotations
+
+import lab
+
+PAPER = {"with progress": (19.12, 0.730), "w/o progress": (18.82, 0.721)}
+HEADERS = ["goal generator", "MSE", "PSNR (dB)", "SSIM"]
+
+
+def main() -> None:
+    x = lab.Lab("goal_images", lab.parse_args(__doc__))
+    held: dict[str, list[dict]] = {k: [] for k in PAPER}
+    on_d: dict[str, list[dict]] = {k: [] for k in PAPER}
+    sizes = {}
+    for seed in x.seeds:
+        full, test = x.data("full", seed), x.data("test", seed)
+        sizes[seed] = {"train (A-C)": x.sizes(full), "test (D)": x.sizes(test)}
+        for label, progress in (("with progress", True), ("w/o progress", False)):
+            goalgen = x.goalgen(full, seed, progress=progress)
+            held[label].append(x.goal_images(goalgen, full, "heldout", seed))
+            on_d[label].append(x.goal_images(goalgen, test, "all", seed))
+    sections = []
+    for title, rows in (("Held-out episodes of A-C", held), ("Variant D (never trained on)", on_d)):
+        sections.append(lab.markdown_table(title, HEADERS, lab.goal_rows(rows)).replace("# ", "## ", 1))
+    paper = ", ".join(f"{k} PSNR {p:.2f} / SSIM {s:.3f}" for k, (p, s) in PAPER.items())
+    reading = []
+    for where, rows in (("held-out A-C", held), ("D", on_d)):
+        for metric in ("psnr", "ssim"):
+            values = {k: lab.mean_sd([e["scores"][metric] for e in rows[k]])[0] for k in PAPER}
+            reading.append(f"{metric.upper()} on {where}: {lab.ordering(values, list(PAPER))}")
+    x.write(
+        "Table II: goal images with and without progress",
+        [*sections, f"Paper (CALVIN): {paper}.\n", "## Reading\n", "\n".join(f"- {r}" for r in reading) + "\n",
+         f"Each score averages {x.scale.goal_samples} goal images (fewer where a folder holds fewer frames; "
+         "`n` in the JSON). What limits it: " + lab.LIMITS[x.scale_name] + "\n"],
+        {"data": sizes, "paper_psnr_ssim": PAPER, "results": {"heldout": held, "D": on_d}},
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,374 @@
+"""What the paper-table experiments share: scale presets, the work folder of cached CLI steps, and
+the JSON / Markdown report.
+
+Every step is a `python -m grmg.cli ...` subprocess (the same commands a user runs), with
+OMP_NUM_THREADS=1. Its output (a recordings folder, a run folder, an eval JSON) lives in the work
+folder under a name that carries a hash of its command line, next to a `<name>.done.json` marker
+holding the command and its wall time. A step whose marker exists is reused, so a killed experiment
+loses at most the step it was in, and the four scripts share what they have in common (the
+fully-annotated A-C data, the GR-MG goal generator, the GR-MG policy) when they use one work folder.
+A training run killed midway continues from its newest checkpoint with `--resume`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path[:0] = [str(ROOT / "benchmarks"), str(ROOT)]  # this checkout's grmg, not another install's
+from report import markdown_table  # noqa: E402  (benchmarks/report.py, shared with the other benchmarks)
+
+RESULTS = Path(__file__).resolve().parent.parent / "results" / "experiments"
+CEILING, FLOOR = "scripted expert (ceiling)", "random agent (floor)"
+UNSEEN = Path(__file__).resolve().parent / "unseen_instructions.json"
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Data sizes, training steps and evaluation sizes of one preset; None = the model config's preset."""
+
+    model: str  # goal generator and policy configuration: tiny, cpu or gpu
+    image_size: int  # recorded and rendered camera size (each model resizes to its own)
+    full_episodes: int  # fully-annotated expert demonstrations on A, B, C
+    play_episodes: int  # unlabelled play episodes (no_text), 6 chained tasks each
+    hand_episodes: int  # hand-embodiment no_action episodes (the human-video stand-in)
+    test_episodes: int  # fully-annotated demonstrations on the held-out variant D (goal image scoring)
+    goalgen_steps: int | None
+    policy_steps: int | None  # each policy run: pretraining and finetuning alike
+    chains: int  # CALVIN-style chains of 5 on D per agent
+    goal_samples: int  # frames scored per goal-image evaluation
+    device: str = "cpu"
+
+
+SCALES: dict[str, Scale] = {
+    "tiny": Scale("tiny", 64, 200, 10, 60, 20, 300, 300, 10, 100),
+    "small": Scale("tiny", 64, 200, 30, 100, 30, 1500, 1500, 20, 200),
+    "cpu": Scale("cpu", 128, 300, 60, 150, 40, None, None, 100, 200),
+    "gpu": Scale("gpu", 128, 1000, 200, 500, 100, None, None, 100, 500, device="cuda"),
+}
+SCALE_HELP = (
+    "presets: tiny (tiny models at 16 px, 300 steps, 10 chains: minutes on one core), small (tiny models, "
+    "1500 steps, 20 chains), cpu (the cpu configs with their full training presets, 100 chains: hours), "
+    "gpu (the gpu configs and presets on cuda, more data)"
+)
+
+
+def parse_args(doc: str) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scale", choices=sorted(SCALES), default="tiny", help=SCALE_HELP + " (default tiny)")
+    p.add_argument("--seeds", type=int, default=1, help="independent repetitions: new data, init and chains")
+    p.add_argument(
+        "--work", type=Path, default=Path("experiments-work"),
+        help="where data, runs and evals go (git-ignored; reused by later runs; default ./experiments-work)",
+    )
+    p.add_argument("--workers", type=int, default=1, help="chain evaluation processes (default 1)")
+    args = p.parse_args()
+    if args.seeds < 1 or args.workers < 1:
+        p.error("--seeds and --workers must be at least 1")
+    return args
+
+
+def _key(argv: list[str]) -> str:
+    return hashlib.sha1(json.dumps(argv).encode()).hexdigest()[:10]
+
+
+class Lab:
+    """One experiment's steps: cached CLI subprocesses in the work folder, logged for the report."""
+
+    def __init__(self, name: str, args: argparse.Namespace) -> None:
+        self.name, self.scale_name, self.scale = name, args.scale, SCALES[args.scale]
+        self.seeds, self.workers = list(range(args.seeds)), args.workers
+        self.work = args.work.resolve()
+        self.work.mkdir(parents=True, exist_ok=True)
+        self.steps: list[dict] = []
+        self.started = time.perf_counter()
+
+    # -- running and caching -------------------------------------------------------------------
+
+    def _step(self, kind: str, label: str, out: Path, argv: list[str], resumable: bool = False) -> dict:
+        """Run `grmg <argv>` unless `out`'s marker says it ran; returns the marker."""
+        marker = out.with_name(out.name + ".done.json")
+        if marker.exists():
+            done = json.loads(marker.read_text())
+            self.steps.append({**done, "reused": True})
+            return done
+        resume = resumable and out.is_dir() and any(out.glob("checkpoints/step_*"))
+        if out.exists() and not resume:
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        cmd = [sys.executable, "-m", "grmg.cli", *argv, *(["--resume"] if resume else [])]
+        print(f"[{self.name}] {label}: {' '.join(cmd[2:])}", flush=True)
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}")
+        done = {"kind": kind, "label": label, "command": ["grmg", *argv], "out": str(out),
+                "wall_s": round(wall, 1), "resumed": resume}
+        marker.write_text(json.dumps(done, indent=1))
+        self.steps.append({**done, "reused": False})
+        print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
+        return done
+
+    def _named(self, folder: str, label: str, argv: list[str]) -> Path:
+        return self.work / folder / f"{label}-{_key(argv)}"
+
+    # -- data ----------------------------------------------------------------------------------
+
+    def data(self, part: str, seed: int) -> Path:
+        """A generated recordings folder: `full` (A-C demos), `play` (no_text), `hand` (no_action),
+        or `test` (full demos on the held-out variant D). Parts and seeds get disjoint base seeds."""
+        s = self.scale
+        opts = {
+            "full": ["--episodes", str(s.full_episodes)],
+            "play": ["--episodes", str(s.play_episodes), "--play"],
+            "hand": ["--episodes", str(s.hand_episodes), "--embodiment", "hand"],
+            "test": ["--episodes", str(s.test_episodes), "--variants", "D"],
+        }[part]
+        base = 1_000_000 * seed + 100_000 * ["full", "play", "hand", "test"].index(part)
+        argv = ["data", "generate", *opts, "--seed", str(base), "--image-size", str(s.image_size)]
+        out = self._named("data", f"{part}-s{seed}", argv)
+        self._step("data", f"data {part} seed {seed}", out, [*argv, "--out", str(out)])
+        return out
+
+    def compose(self, label: str, sources: list[Path], fraction: float = 1.0) -> Path:
+        """A folder of hard links to the episodes of `sources` (for `fraction` < 1 only the first
+        share of each task's full episodes, the selection `--fraction` makes), so that one training
+        run sees several generated parts without generating them again."""
+        from grmg.data.selection import Selection, select_episodes
+
+        key = [str(p) for p in sources] + [str(fraction)]
+        out = self.work / "data" / f"{label}-{_key(key)}"
+        marker = out.with_name(out.name + ".done.json")
+        if not marker.exists():
+            shutil.rmtree(out, ignore_errors=True)
+            out.mkdir(parents=True)
+            for src in sources:
+                for path, _ in select_episodes(src, Selection(fraction=fraction)).episodes:
+                    os.link(path, out / path.name)
+            marker.write_text(json.dumps({"kind": "compose", "sources": key[:-1], "fraction": fraction}))
+        return out
+
+    def relabelled(self, src: Path, instructions: dict[str, str]) -> Path:
+        """A copy of `src` whose full episodes carry `instructions[task]` (unseen phrasings)."""
+        from grmg.episodes.folder import list_episodes
+        from grmg.episodes.relabel import relabel
+
+        out = self.work / "data" / f"{src.name}-unseen-{_key(sorted(instructions.items()))}"
+        marker = out.with_name(out.name + ".done.json")
+        if not marker.exists():
+            shutil.rmtree(out, ignore_errors=True)
+            out.mkdir(parents=True)
+            for path in src.glob("*.mcap"):
+                os.link(path, out / path.name)  # relabel writes a new file and renames it over the link
+            for entry in list_episodes(out):
+                relabel(out, entry.id, instructions[entry.meta.task])
+            marker.write_text(json.dumps({"kind": "relabel", "source": str(src)}))
+        return out
+
+    def sizes(self, folder: Path) -> dict:
+        """Episodes and frames per annotation, for the report."""
+        from grmg.episodes.folder import list_episodes
+
+        out: dict[str, dict[str, int]] = {}
+        for e in list_episodes(folder):
+            row = out.setdefault(e.meta.annotation, {"episodes": 0, "frames": 0})
+            row["episodes"] += 1
+            row["frames"] += e.frames
+        return out
+
+    # -- training ------------------------------------------------------------------------------
+
+    def _train_flags(self, steps: int | None, seed: int) -> list[str]:
+        s = self.scale
+        return ["--config", s.model, "--seed", str(seed), "--device", s.device, "--quiet",
+                *(["--steps", str(steps)] if steps else [])]
+
+    def goalgen(self, data: Path, seed: int, progress: bool = True) -> Path:
+        argv = ["train", "goalgen", "--data", str(data), *self._train_flags(self.scale.goalgen_steps, seed),
+                *([] if progress else ["--no-progress"])]
+        label = f"goalgen-{'progress' if progress else 'noprogress'}-s{seed}"
+        out = self._named("runs", label, argv)
+        self._step("train", label, out, [*argv, "--out", str(out)], resumable=True)
+        return out
+
+    def policy(self, data: Path, seed: int, stage: str = "finetune", init: Path | None = None,
+               fraction: float = 1.0, text: bool = True, goal_image: bool = True) -> Path:
+        argv = ["train", "policy", "--data", str(data), "--stage", stage, "--fraction", str(fraction),
+                *self._train_flags(self.scale.policy_steps, seed),
+                *(["--init", str(init)] if init else []), *([] if text else ["--no-text"]),
+                *([] if goal_image else ["--no-goal-image"])]
+        label = f"policy-{stage}-s{seed}"
+        out = self._named("runs", label, argv)
+        self._step("train", label, out, [*argv, "--out", str(out)], resumable=True)
+        return out
+
+    # -- evaluation ----------------------------------------------------------------------------
+
+    def chains(self, agent: str, seed: int, policy: Path | None = None, goalgen: Path | None = None,
+               instructions: Path | None = None) -> dict:
+        """A chain evaluation on D. Every agent of one seed runs the same chains (same chain seeds)."""
+        s = self.scale
+        argv = ["eval", "--agent", agent, "--variant", "D", "--chains", str(s.chains),
+                "--seed", str(900_000 + 1_000_000 * seed), "--workers", str(self.workers), "--quiet"]
+        if agent == "grmg":
+            argv += ["--policy", str(policy), "--image-size", str(s.image_size), "--device", s.device]
+            argv += ["--goalgen", str(goalgen)] if goalgen else []
+        argv += ["--instructions", str(instructions)] if instructions else []
+        out = self._named("evals", f"chains-{agent}-s{seed}", argv).with_suffix(".json")
+        self._step("eval", f"chains {agent} seed {seed}", out, [*argv, "--out", str(out)])
+        report = json.loads(out.read_text())
+        return {k: v for k, v in report.items() if k != "results"}
+
+    def bounds(self, seed: int) -> dict[str, dict]:
+        """The scripted expert (ceiling) and the random agent (floor) on the chains every agent of
+        `seed` runs; neither reads the instruction, so they also bound the unseen-instructions runs."""
+        return {CEILING: self.chains("expert", seed), FLOOR: self.chains("random", seed)}
+
+    def goal_images(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
+        argv = ["eval", "--goal-images", "--goalgen", str(goalgen), "--data", str(data), "--split", split,
+                "--samples", str(self.scale.goal_samples), "--seed", str(seed), "--quiet"]
+        out = self._named("evals", f"goals-s{seed}", argv).with_suffix(".json")
+        self._step("eval", f"goal images seed {seed}", out, [*argv, "--out", str(out)])
+        return json.loads(out.read_text())
+
+    # -- the report ----------------------------------------------------------------------------
+
+    def settings(self) -> dict:
+        return {
+            "scale": self.scale_name, **dataclasses.asdict(self.scale), "seeds": self.seeds,
+            "work": str(self.work), "workers": self.workers, "omp_num_threads": 1,
+            "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)", "python": platform.python_version(),
+        }
+
+    def write(self, title: str, sections: list[str], data: dict) -> None:
+        """Print and save results/experiments/<name>.md and .json with the settings, every step's
+        command and wall time, and the total wall time of this invocation."""
+        wall = time.perf_counter() - self.started
+        fresh = sum(st["wall_s"] for st in self.steps if not st["reused"])
+        recorded = sum(st["wall_s"] for st in self.steps)
+        s = self.scale
+        md = [f"# {title}\n", *sections, "## Settings\n",
+              f"Scale `{self.scale_name}`: {s.model} models, {s.image_size} px cameras, seeds {self.seeds}, "
+              f"{s.chains} chains of 5 on D per agent and seed, goal generator "
+              f"{s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps, "
+              f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
+              "on 2 shared cores, one of them busy with another job.\n",
+              f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
+              f"{fresh / 60:.1f} min of it new; steps shared with another experiment's run were reused).\n",
+              markdown_table("Steps", ["step", "wall s", "reused"],
+                             [[st["label"], f"{st['wall_s']:.0f}", "yes" if st["reused"] else ""]
+                              for st in self.steps]).replace("# Steps", "### Steps"),
+              "Every command is in the JSON (`steps`).\n"]
+        text = "\n".join(md)
+        print(text)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        (RESULTS / f"{self.name}.md").write_text(text)
+        walls = {"invocation": round(wall, 1), "new_steps": round(fresh, 1), "all_steps": round(recorded, 1)}
+        payload = {"experiment": self.name, "settings": self.settings(), **data, "steps": self.steps, "wall_s": walls}
+        (RESULTS / f"{self.name}.json").write_text(json.dumps(payload, indent=1))
+
+
+# -- tables -----------------------------------------------------------------------------------
+
+
+def mean_sd(values: list[float]) -> tuple[float, float]:
+    return statistics.fmean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
+
+
+def chain_se(report: dict) -> float:
+    """Standard error of the average length over one evaluation's chains (from 1..5 success rates)."""
+    rates, n = report["success_rates"], report["chains"]
+    counts = [rates[i] - (rates[i + 1] if i + 1 < len(rates) else 0.0) for i in range(len(rates))]
+    mean = report["avg_len"]
+    var = sum(c * (k + 1 - mean) ** 2 for k, c in enumerate(counts)) + (1 - rates[0]) * mean**2
+    return math.sqrt(var / n)
+
+
+def chain_rows(rows: dict[str, list[dict]], paper: dict[str, float | None]) -> list[list[str]]:
+    """One table row per agent: success of 1..5 in a row (mean over seeds), average length (mean,
+    and over seeds the sd, or for one seed the standard error over chains), and the paper's number."""
+    out = []
+    for label, reports in rows.items():
+        rates = [statistics.fmean(r["success_rates"][i] for r in reports) for i in range(5)]
+        m, sd = mean_sd([r["avg_len"] for r in reports])
+        spread = sd if len(reports) > 1 else chain_se(reports[0])
+        ref = paper.get(label)
+        out.append([label, *[f"{100 * x:.0f}%" for x in rates], f"{m:.2f} ± {spread:.2f}",
+                    "" if ref is None else f"{ref:.2f}"])
+    return out
+
+
+CHAIN_HEADERS = ["agent", "1", "2", "3", "4", "5", "avg len", "paper"]
+
+
+def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
+    """MSE, PSNR and SSIM, each the mean ± sd over seeds."""
+    out = []
+    for label, evals in rows.items():
+        cells = []
+        for metric, fmt in (("mse", "{:.1f}"), ("psnr", "{:.2f}"), ("ssim", "{:.3f}")):
+            m, sd = mean_sd([e["scores"][metric] for e in evals])
+            cells.append(f"{fmt.format(m)} ± {fmt.format(sd)}")
+        out.append([label, *cells])
+    return out
+
+
+def ordering(values: dict[str, float], expected: list[str]) -> str:
+    """Whether `values` fall in the paper's order `expected` (best first), said in a sentence."""
+    got = sorted(values, key=lambda k: -values[k])
+    listed = ", ".join(f"{k} {values[k]:.2f}" for k in got)
+    ranked = [values[k] for k in expected]
+    if len(set(ranked)) == 1:
+        verdict = "cannot show"  # all tied: no order to compare
+    elif all(a > b for a, b in itertools.pairwise(ranked)):
+        verdict = "matches"
+    else:
+        verdict = "does not match"
+    return f"Measured order (best first): {listed}. It {verdict} the paper's order ({' > '.join(expected)})."
+
+
+LIMITS = {
+    "tiny": "Both models are the `tiny` configurations (16 px images; a 2-layer policy of width 32, a goal "
+    "generator UNet of 16/32 channels), trained a few hundred steps on 200 demonstrations (10 per task, 20 tasks); "
+    "the paper trains far larger models, initialised from pretrained MAE and InstructPix2Pix weights, on CALVIN's "
+    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains. At this scale chain success "
+    "near the random floor says how small the run is, not which variant of the method is better.",
+    "small": "Both models are the `tiny` configurations (16 px images; a 2-layer policy of width 32, a goal "
+    "generator UNet of 16/32 channels), trained 1500 steps on 200 demonstrations (10 per task, 20 tasks); the "
+    "paper trains far larger models, initialised from pretrained MAE and InstructPix2Pix weights, on CALVIN's "
+    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains. At this scale chain success "
+    "near the random floor says how small the run is, not which variant of the method is better.",
+    "cpu": "The `cpu` configurations (64 px) with their full training presets on a few hundred demonstrations: "
+    "still two orders of magnitude less data than CALVIN and no pretrained image weights.",
+    "gpu": "The `gpu` configurations (128 px) with their presets; still far less data than CALVIN and no "
+    "pretrained image weights.",
+}
+
+
+def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) -> str:
+    """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds."""
+    means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
+    se = max(chain_se(r) for k in expected for r in rows[k])
+    bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
+    return (
+        f"{ordering(means, expected)} With {lab.scale.chains} chains per agent and seed "
+        f"({len(lab.seeds)} seed(s)) the standard error of one average length is up to {se:.2f}, so gaps "
+        f"below about {2 * se:.2f} are within chance. On the same chains the scripted expert reaches "
+        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.\n\n"
+        f"What limits it: {LIMITS[lab.scale_name]}\n"
+    )

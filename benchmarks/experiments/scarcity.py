@@ -1,0 +1,52 @@
+"""The paper's Table I (bottom) on our benchmark: GR-MG with 10% of the fully-annotated data, with
+and without pretraining the policy on unlabelled (`no_text`) play data.
+
+    MUJOCO_GL=egl python benchmarks/experiments/scarcity.py --scale tiny [--seeds N] [--work DIR]
+
+Per seed: expert demonstrations of A-C and unlabelled play episodes (`grmg data generate`, `--play`);
+one goal generator trained on the same 10% of the demonstrations the policies see (the first 10% of
+each task's episodes, the selection `--fraction 0.1` makes, as a folder of hard links); then
+
+  GR-MG, 10% + play pretraining   `grmg train policy --stage pretrain` on the play data, then
+                                  `--stage finetune --init PRE --fraction 0.1`
+  GR-MG, 10%, no pretraining      `--stage finetune --fraction 0.1` from scratch ("w/o part. ann. data")
+  GR-MG, 100% (reference)         the ablations experiment's GR-MG (shared when --work is shared)
+
+each on chains of 5 on D, with the scripted expert (ceiling) and the random agent (floor) on the same
+chains. Writes benchmarks/results/experiments/scarcity.{json,md}.
+"""
+
+from __future__ import annotations
+
+import lab
+
+WITH, WITHOUT, FULL = "GR-MG, 10% + play pretraining", "GR-MG, 10%, no pretraining", "GR-MG, 100% (reference)"
+PAPER = {WITH: 3.11, WITHOUT: 2.33, FULL: 4.04}
+
+
+def main() -> None:
+    x = lab.Lab("scarcity", lab.parse_args(__doc__))
+    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, lab.CEILING, lab.FLOOR]}
+    sizes = {}
+    for seed in x.seeds:
+        full, play = x.data("full", seed), x.data("play", seed)
+        tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
+        sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
+        goalgen = x.goalgen(tenth, seed)
+        pretrained = x.policy(play, seed, stage="pretrain")
+        rows[WITH].append(x.chains("grmg", seed, x.policy(full, seed, init=pretrained, fraction=0.1), goalgen))
+        rows[WITHOUT].append(x.chains("grmg", seed, x.policy(full, seed, fraction=0.1), goalgen))
+        rows[FULL].append(x.chains("grmg", seed, x.policy(full, seed), x.goalgen(full, seed)))
+        for label, report in x.bounds(seed).items():
+            rows[label].append(report)
+    table = lab.markdown_table("Chains of 5 on D (success of 1..5 in a row, average length)", lab.CHAIN_HEADERS,
+                               lab.chain_rows(rows, PAPER)).replace("# Chains", "## Chains")
+    x.write(
+        "Table I (bottom): 10% of the fully-annotated data, with and without play pretraining",
+        [table, "## Reading\n", lab.chain_reading(x, rows, [FULL, WITH, WITHOUT])],
+        {"data": sizes, "paper_avg_len": PAPER, "results": rows},
+    )
+
+
+if __name__ == "__main__":
+    main()
