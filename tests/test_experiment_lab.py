@@ -13,12 +13,12 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "experiments"))
-import lab  # noqa: E402
+import lab
 
-from grmg.rollout.agents import RandomAgent  # noqa: E402
-from grmg.rollout.chains import evaluate  # noqa: E402
-from grmg.sim.env import EnvConfig  # noqa: E402
-from grmg.sim.expert import ExpertAgent  # noqa: E402
+from grmg.rollout.agents import RandomAgent
+from grmg.rollout.chains import evaluate
+from grmg.sim.env import EnvConfig
+from grmg.sim.expert import ExpertAgent
 
 
 def _report(make_agent, max_steps: int) -> dict:

@@ -38,16 +38,10 @@ def main() -> None:
             "w/o goal image": (x.policy(full, seed, goal_image=False), None),
         }
         for label, (pol, gen) in agents.items():
-            rows[label].append(x.chains("grmg", seed, pol, gen))
+            rows[label].append(x.chains("grmg", seed, pol, gen, name=label))
         for label, report in x.bounds(seed).items():
             rows[label].append(report)
-    table = lab.markdown_table("Chains of 5 on D (success of 1..5 in a row, average length)", lab.CHAIN_HEADERS,
-                               lab.chain_rows(rows, PAPER)).replace("# Chains", "## Chains")
-    x.write(
-        "Table I (top): ABC->D, GR-MG and its ablations",
-        [table, "## Reading\n", lab.chain_reading(x, rows, list(PAPER))],
-        {"data": sizes, "paper_avg_len": PAPER, "results": rows},
-    )
+    x.write_chains("Table I (top): ABC->D, GR-MG and its ablations", rows, PAPER, {"data": sizes})
 
 
 if __name__ == "__main__":

@@ -15,13 +15,14 @@ from __future__ import annotations
 import lab
 
 PAPER = {"with progress": (19.12, 0.730), "w/o progress": (18.82, 0.721)}
+COPY = "copy the current frame (reference)"
 HEADERS = ["goal generator", "MSE", "PSNR (dB)", "SSIM"]
 
 
 def main() -> None:
     x = lab.Lab("goal_images", lab.parse_args(__doc__))
-    held: dict[str, list[dict]] = {k: [] for k in PAPER}
-    on_d: dict[str, list[dict]] = {k: [] for k in PAPER}
+    held: dict[str, list[dict]] = {k: [] for k in [*PAPER, COPY]}
+    on_d: dict[str, list[dict]] = {k: [] for k in [*PAPER, COPY]}
     sizes = {}
     for seed in x.seeds:
         full, test = x.data("full", seed), x.data("test", seed)
@@ -30,6 +31,9 @@ def main() -> None:
             goalgen = x.goalgen(full, seed, progress=progress)
             held[label].append(x.goal_images(goalgen, full, "heldout", seed))
             on_d[label].append(x.goal_images(goalgen, test, "all", seed))
+        # goalgen: either run serves, only its image size and goal offset are used
+        held[COPY].append(x.copy_current(goalgen, full, "heldout", seed))
+        on_d[COPY].append(x.copy_current(goalgen, test, "all", seed))
     sections = []
     for title, rows in (("Held-out episodes of A-C", held), ("Variant D (never trained on)", on_d)):
         sections.append(lab.markdown_table(title, HEADERS, lab.goal_rows(rows)).replace("# ", "## ", 1))

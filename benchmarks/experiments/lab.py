@@ -28,6 +28,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT / "benchmarks"), str(ROOT)]  # this checkout's grmg, not another install's
 from report import markdown_table  # noqa: E402  (benchmarks/report.py, shared with the other benchmarks)
@@ -86,6 +88,21 @@ def _key(argv: list[str]) -> str:
     return hashlib.sha1(json.dumps(argv).encode()).hexdigest()[:10]
 
 
+@dataclass(frozen=True)
+class _CopyCurrent:
+    """A goal "generator" that returns the current frame (duck-types GoalGenerator for the evaluation)."""
+
+    config: object
+
+    def generate(self, current: np.ndarray, texts: list[str], progress: list[float], seed: int = 0) -> np.ndarray:
+        return current
+
+
+def _short(run: Path) -> str:
+    """A run folder's name without its hash: what the step tables show."""
+    return run.name.rsplit("-", 1)[0]
+
+
 class Lab:
     """One experiment's steps: cached CLI subprocesses in the work folder, logged for the report."""
 
@@ -104,11 +121,12 @@ class Lab:
         marker = out.with_name(out.name + ".done.json")
         if marker.exists():
             done = json.loads(marker.read_text())
-            self.steps.append({**done, "reused": True})
+            self.steps.append({**done, "label": label, "reused": True})
             return done
         resume = resumable and out.is_dir() and any(out.glob("checkpoints/step_*"))
         if out.exists() and not resume:
             shutil.rmtree(out) if out.is_dir() else out.unlink()
+        out.parent.mkdir(parents=True, exist_ok=True)
         cmd = [sys.executable, "-m", "grmg.cli", *argv, *(["--resume"] if resume else [])]
         print(f"[{self.name}] {label}: {' '.join(cmd[2:])}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
@@ -201,9 +219,9 @@ class Lab:
     def goalgen(self, data: Path, seed: int, progress: bool = True) -> Path:
         argv = ["train", "goalgen", "--data", str(data), *self._train_flags(self.scale.goalgen_steps, seed),
                 *([] if progress else ["--no-progress"])]
-        label = f"goalgen-{'progress' if progress else 'noprogress'}-s{seed}"
-        out = self._named("runs", label, argv)
-        self._step("train", label, out, [*argv, "--out", str(out)], resumable=True)
+        out = self._named("runs", f"goalgen-{'progress' if progress else 'noprogress'}-s{seed}", argv)
+        what = f"{'with' if progress else 'w/o'} progress, on {data.name.rsplit('-', 1)[0]}"
+        self._step("train", f"goal generator ({what}) seed {seed}", out, [*argv, "--out", str(out)], resumable=True)
         return out
 
     def policy(self, data: Path, seed: int, stage: str = "finetune", init: Path | None = None,
@@ -212,16 +230,18 @@ class Lab:
                 *self._train_flags(self.scale.policy_steps, seed),
                 *(["--init", str(init)] if init else []), *([] if text else ["--no-text"]),
                 *([] if goal_image else ["--no-goal-image"])]
-        label = f"policy-{stage}-s{seed}"
-        out = self._named("runs", label, argv)
-        self._step("train", label, out, [*argv, "--out", str(out)], resumable=True)
+        out = self._named("runs", f"policy-{stage}-s{seed}", argv)
+        what = [stage, *([f"{fraction:.0%} of demos"] if fraction < 1 else []), *(["from pretrained"] if init else []),
+                *([] if text else ["no text"]), *([] if goal_image else ["no goal image"])]
+        self._step("train", f"policy ({', '.join(what)}) seed {seed}", out, [*argv, "--out", str(out)], resumable=True)
         return out
 
     # -- evaluation ----------------------------------------------------------------------------
 
     def chains(self, agent: str, seed: int, policy: Path | None = None, goalgen: Path | None = None,
-               instructions: Path | None = None) -> dict:
-        """A chain evaluation on D. Every agent of one seed runs the same chains (same chain seeds)."""
+               instructions: Path | None = None, name: str = "") -> dict:
+        """A chain evaluation on D (`name`: the agent's row, for the step table). Every agent of one
+        seed runs the same chains (same chain seeds)."""
         s = self.scale
         argv = ["eval", "--agent", agent, "--variant", "D", "--chains", str(s.chains),
                 "--seed", str(900_000 + 1_000_000 * seed), "--workers", str(self.workers), "--quiet"]
@@ -230,21 +250,33 @@ class Lab:
             argv += ["--goalgen", str(goalgen)] if goalgen else []
         argv += ["--instructions", str(instructions)] if instructions else []
         out = self._named("evals", f"chains-{agent}-s{seed}", argv).with_suffix(".json")
-        self._step("eval", f"chains {agent} seed {seed}", out, [*argv, "--out", str(out)])
+        unseen = ", unseen instructions" if instructions else ""
+        self._step("eval", f"chains: {name or agent}{unseen}, seed {seed}", out, [*argv, "--out", str(out)])
         report = json.loads(out.read_text())
         return {k: v for k, v in report.items() if k != "results"}
 
     def bounds(self, seed: int) -> dict[str, dict]:
         """The scripted expert (ceiling) and the random agent (floor) on the chains every agent of
         `seed` runs; neither reads the instruction, so they also bound the unseen-instructions runs."""
-        return {CEILING: self.chains("expert", seed), FLOOR: self.chains("random", seed)}
+        return {CEILING: self.chains("expert", seed, name=CEILING), FLOOR: self.chains("random", seed, name=FLOOR)}
 
     def goal_images(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
         argv = ["eval", "--goal-images", "--goalgen", str(goalgen), "--data", str(data), "--split", split,
                 "--samples", str(self.scale.goal_samples), "--seed", str(seed), "--quiet"]
         out = self._named("evals", f"goals-s{seed}", argv).with_suffix(".json")
-        self._step("eval", f"goal images seed {seed}", out, [*argv, "--out", str(out)])
+        self._step("eval", f"goal images ({_short(goalgen)} on {data.name}, {split}) seed {seed}", out,
+                   [*argv, "--out", str(out)])
         return json.loads(out.read_text())
+
+    def copy_current(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
+        """The reference a goal generator must beat: the current frame itself as the goal, scored on
+        exactly the frames `goal_images` scores (the product's evaluation, with a copying generator)."""
+        from grmg.goalgen import GoalGenerator
+        from grmg.rollout.goal_eval import GoalEvalSettings, evaluate_goal_images
+
+        config = GoalGenerator.from_checkpoint(goalgen).config
+        settings = GoalEvalSettings(samples=self.scale.goal_samples, split=split, seed=seed)
+        return {"scores": evaluate_goal_images(_CopyCurrent(config), data, settings, progress=False).to_json()}
 
     # -- the report ----------------------------------------------------------------------------
 
@@ -254,6 +286,12 @@ class Lab:
             "work": str(self.work), "workers": self.workers, "omp_num_threads": 1,
             "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)", "python": platform.python_version(),
         }
+
+    def write_chains(self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict) -> None:
+        """A chain experiment's report: the table with the paper's numbers, its reading, the settings."""
+        reading = chain_reading(self, rows, list(paper))
+        self.write(title, [chain_table(rows, paper), "## Reading\n", reading], {**data, "paper_avg_len": paper,
+                                                                                "results": rows})
 
     def write(self, title: str, sections: list[str], data: dict) -> None:
         """Print and save results/experiments/<name>.md and .json with the settings, every step's
@@ -314,6 +352,11 @@ def chain_rows(rows: dict[str, list[dict]], paper: dict[str, float | None]) -> l
 
 
 CHAIN_HEADERS = ["agent", "1", "2", "3", "4", "5", "avg len", "paper"]
+
+
+def chain_table(rows: dict[str, list[dict]], paper: dict[str, float | None], where: str = "on D") -> str:
+    title = f"Chains of 5 {where} (success of 1..5 in a row, average length)"
+    return markdown_table(title, CHAIN_HEADERS, chain_rows(rows, paper)).replace("# ", "## ", 1)
 
 
 def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:

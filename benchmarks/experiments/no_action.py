@@ -46,7 +46,8 @@ def main() -> None:
             for where, folder in tests.items():
                 goals[where][label].append(x.goal_images(goalgen, folder, "all", seed))
                 words = lab.UNSEEN if where != "D" else None
-                chains[where][label].append(x.chains("grmg", seed, policy, goalgen, instructions=words))
+                name = f"GR-MG, goals from {label}"
+                chains[where][label].append(x.chains("grmg", seed, policy, goalgen, instructions=words, name=name))
         for label, report in x.bounds(seed).items():
             for where in chains:
                 chains[where][label].append(report)
@@ -54,8 +55,7 @@ def main() -> None:
     for where in goals:
         sections.append(lab.markdown_table(f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"],
                                            lab.goal_rows(goals[where])).replace("# ", "## ", 1))
-        sections.append(lab.markdown_table(f"Chains of 5, {where}", lab.CHAIN_HEADERS,
-                                           lab.chain_rows(chains[where], {})).replace("# ", "## ", 1))
+        sections.append(lab.chain_table(chains[where], {}, where=f"on {where}"))
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
             reading.append(f"- Goal {metric.upper()}, {where}: {lab.ordering(values, [WITH, WITHOUT])}")

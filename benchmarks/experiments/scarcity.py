@@ -21,7 +21,7 @@ from __future__ import annotations
 import lab
 
 WITH, WITHOUT, FULL = "GR-MG, 10% + play pretraining", "GR-MG, 10%, no pretraining", "GR-MG, 100% (reference)"
-PAPER = {WITH: 3.11, WITHOUT: 2.33, FULL: 4.04}
+PAPER = {FULL: 4.04, WITH: 3.11, WITHOUT: 2.33}  # the paper's order, best first
 
 
 def main() -> None:
@@ -34,18 +34,17 @@ def main() -> None:
         sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
         goalgen = x.goalgen(tenth, seed)
         pretrained = x.policy(play, seed, stage="pretrain")
-        rows[WITH].append(x.chains("grmg", seed, x.policy(full, seed, init=pretrained, fraction=0.1), goalgen))
-        rows[WITHOUT].append(x.chains("grmg", seed, x.policy(full, seed, fraction=0.1), goalgen))
-        rows[FULL].append(x.chains("grmg", seed, x.policy(full, seed), x.goalgen(full, seed)))
+        agents = {
+            WITH: (x.policy(full, seed, init=pretrained, fraction=0.1), goalgen),
+            WITHOUT: (x.policy(full, seed, fraction=0.1), goalgen),
+            FULL: (x.policy(full, seed), x.goalgen(full, seed)),
+        }
+        for label, (pol, gen) in agents.items():
+            rows[label].append(x.chains("grmg", seed, pol, gen, name=label))
         for label, report in x.bounds(seed).items():
             rows[label].append(report)
-    table = lab.markdown_table("Chains of 5 on D (success of 1..5 in a row, average length)", lab.CHAIN_HEADERS,
-                               lab.chain_rows(rows, PAPER)).replace("# Chains", "## Chains")
-    x.write(
-        "Table I (bottom): 10% of the fully-annotated data, with and without play pretraining",
-        [table, "## Reading\n", lab.chain_reading(x, rows, [FULL, WITH, WITHOUT])],
-        {"data": sizes, "paper_avg_len": PAPER, "results": rows},
-    )
+    title = "Table I (bottom): 10% of the fully-annotated data, with and without play pretraining"
+    x.write_chains(title, rows, PAPER, {"data": sizes})
 
 
 if __name__ == "__main__":
