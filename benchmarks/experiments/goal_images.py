@@ -15,7 +15,7 @@ from __future__ import annotations
 import lab
 
 PAPER = {"with progress": (19.12, 0.730), "w/o progress": (18.82, 0.721)}
-COPY = "copy the current frame (reference)"
+COPY = lab.COPY
 HEADERS = ["goal generator", "MSE", "PSNR (dB)", "SSIM"]
 
 
@@ -42,12 +42,12 @@ def main() -> None:
     for where, rows in (("held-out A-C", held), ("D", on_d)):
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in rows[k]])[0] for k in PAPER}
-            reading.append(f"{metric.upper()} on {where}: {lab.ordering(values, list(PAPER))}")
+            reading.append(f"{metric.upper()} on {where}: {lab.ordering(values, list(PAPER), digits=3)}")
+        reading.append(f"Against the reference on {where}: {lab.versus_copy(rows)}")
     x.write(
         "Table II: goal images with and without progress",
         [*sections, f"Paper (CALVIN): {paper}.\n", "## Reading\n", "\n".join(f"- {r}" for r in reading) + "\n",
-         f"Each score averages {x.scale.goal_samples} goal images (fewer where a folder holds fewer frames; "
-         "`n` in the JSON). What limits it: " + lab.LIMITS[x.scale_name] + "\n"],
+         "What limits it: " + x.goal_limits() + "\n"],
         {"data": sizes, "paper_psnr_ssim": PAPER, "results": {"heldout": held, "D": on_d}},
     )
 

@@ -98,6 +98,15 @@ class _CopyCurrent:
         return current
 
 
+def _final_loss(run: Path) -> dict:
+    """A training run's last logged loss (so a table of zeros still shows whether the models learnt)."""
+    log = run / "log.jsonl"
+    if not log.is_file():
+        return {}
+    losses = [json.loads(line)["loss"] for line in log.read_text().splitlines() if '"loss"' in line]
+    return {"first_loss": round(losses[0], 4), "final_loss": round(losses[-1], 4)} if losses else {}
+
+
 def _short(run: Path) -> str:
     """A run folder's name without its hash: what the step tables show."""
     return run.name.rsplit("-", 1)[0]
@@ -121,7 +130,7 @@ class Lab:
         marker = out.with_name(out.name + ".done.json")
         if marker.exists():
             done = json.loads(marker.read_text())
-            self.steps.append({**done, "label": label, "reused": True})
+            self.steps.append({**done, "label": label, "reused": True, **_final_loss(out)})
             return done
         resume = resumable and out.is_dir() and any(out.glob("checkpoints/step_*"))
         if out.exists() and not resume:
@@ -138,7 +147,7 @@ class Lab:
         done = {"kind": kind, "label": label, "command": ["grmg", *argv], "out": str(out),
                 "wall_s": round(wall, 1), "resumed": resume}
         marker.write_text(json.dumps(done, indent=1))
-        self.steps.append({**done, "reused": False})
+        self.steps.append({**done, "reused": False, **_final_loss(out)})
         print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
         return done
 
@@ -278,6 +287,12 @@ class Lab:
         settings = GoalEvalSettings(samples=self.scale.goal_samples, split=split, seed=seed)
         return {"scores": evaluate_goal_images(_CopyCurrent(config), data, settings, progress=False).to_json()}
 
+    def goal_limits(self) -> str:
+        """What limits a goal-image comparison at this scale, for the report."""
+        s = self.scale
+        return (GOAL_LIMITS.format(n=s.goal_samples, seeds=len(self.seeds), px=MODEL_PX[s.model]) + " "
+                + LIMITS[self.scale_name])
+
     # -- the report ----------------------------------------------------------------------------
 
     def settings(self) -> dict:
@@ -307,9 +322,11 @@ class Lab:
               f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
               "on 2 shared cores, one of them busy with another job.\n",
               f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
-              f"{fresh / 60:.1f} min of it new; steps shared with another experiment's run were reused).\n",
-              markdown_table("Steps", ["step", "wall s", "reused"],
-                             [[st["label"], f"{st['wall_s']:.0f}", "yes" if st["reused"] else ""]
+              f"{fresh / 60:.1f} min of it new; the rest reused from the work folder: an earlier run or another "
+              "experiment's identical step, its time as first measured).\n",
+              markdown_table("Steps", ["step", "wall s", "reused", "training loss (first -> last logged)"],
+                             [[st["label"], f"{st['wall_s']:.0f}", "yes" if st["reused"] else "",
+                               f"{st['first_loss']} -> {st['final_loss']}" if "final_loss" in st else ""]
                               for st in self.steps]).replace("# Steps", "### Steps"),
               "Every command is in the JSON (`steps`).\n"]
         text = "\n".join(md)
@@ -359,22 +376,48 @@ def chain_table(rows: dict[str, list[dict]], paper: dict[str, float | None], whe
     return markdown_table(title, CHAIN_HEADERS, chain_rows(rows, paper)).replace("# ", "## ", 1)
 
 
+MODEL_PX = {"tiny": 16, "cpu": 64, "gpu": 128}  # the goal generator configs' image sizes
+GOAL_LIMITS = (
+    "{n} goal images per score and {seeds} seed(s): with one seed a gap of a few tenths of a dB between two "
+    "training runs is within run-to-run variation (more seeds measure it). Scores are at the "
+    "generator's {px} px, where a blurred copy of the scene already scores well; copying the current frame is "
+    "the bar a useful goal generator has to clear."
+)
+
+
 def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
-    """MSE, PSNR and SSIM, each the mean ± sd over seeds."""
+    """MSE, PSNR and SSIM, each the mean ± sd over seeds (the value alone for one seed)."""
     out = []
     for label, evals in rows.items():
         cells = []
         for metric, fmt in (("mse", "{:.1f}"), ("psnr", "{:.2f}"), ("ssim", "{:.3f}")):
             m, sd = mean_sd([e["scores"][metric] for e in evals])
-            cells.append(f"{fmt.format(m)} ± {fmt.format(sd)}")
+            cells.append(f"{fmt.format(m)} ± {fmt.format(sd)}" if len(evals) > 1 else fmt.format(m))
         out.append([label, *cells])
     return out
 
 
-def ordering(values: dict[str, float], expected: list[str]) -> str:
+COPY = "copy the current frame (reference)"
+
+
+def versus_copy(rows: dict[str, list[dict]]) -> str:
+    """How each generator's PSNR and SSIM compare with copying the current frame (the `COPY` row)."""
+    def mean(label: str, metric: str) -> float:
+        return statistics.fmean(e["scores"][metric] for e in rows[label])
+
+    parts = []
+    for label in (k for k in rows if k != COPY):
+        above = [m.upper() for m in ("psnr", "ssim") if mean(label, m) > mean(COPY, m)]
+        parts.append(f"{label} beats copying the current frame on {' and '.join(above)}" if above
+                     else f"{label} does not beat copying the current frame (PSNR {mean(label, 'psnr'):.2f} vs "
+                     f"{mean(COPY, 'psnr'):.2f} dB, SSIM {mean(label, 'ssim'):.3f} vs {mean(COPY, 'ssim'):.3f})")
+    return "; ".join(parts) + "."
+
+
+def ordering(values: dict[str, float], expected: list[str], digits: int = 2) -> str:
     """Whether `values` fall in the paper's order `expected` (best first), said in a sentence."""
     got = sorted(values, key=lambda k: -values[k])
-    listed = ", ".join(f"{k} {values[k]:.2f}" for k in got)
+    listed = ", ".join(f"{k} {values[k]:.{digits}f}" for k in got)
     ranked = [values[k] for k in expected]
     if len(set(ranked)) == 1:
         verdict = "cannot show"  # all tied: no order to compare
@@ -389,13 +432,11 @@ LIMITS = {
     "tiny": "Both models are the `tiny` configurations (16 px images; a 2-layer policy of width 32, a goal "
     "generator UNet of 16/32 channels), trained a few hundred steps on 200 demonstrations (10 per task, 20 tasks); "
     "the paper trains far larger models, initialised from pretrained MAE and InstructPix2Pix weights, on CALVIN's "
-    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains. At this scale chain success "
-    "near the random floor says how small the run is, not which variant of the method is better.",
+    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains.",
     "small": "Both models are the `tiny` configurations (16 px images; a 2-layer policy of width 32, a goal "
     "generator UNet of 16/32 channels), trained 1500 steps on 200 demonstrations (10 per task, 20 tasks); the "
     "paper trains far larger models, initialised from pretrained MAE and InstructPix2Pix weights, on CALVIN's "
-    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains. At this scale chain success "
-    "near the random floor says how small the run is, not which variant of the method is better.",
+    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains.",
     "cpu": "The `cpu` configurations (64 px) with their full training presets on a few hundred demonstrations: "
     "still two orders of magnitude less data than CALVIN and no pretrained image weights.",
     "gpu": "The `gpu` configurations (128 px) with their presets; still far less data than CALVIN and no "
@@ -407,11 +448,17 @@ def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) ->
     """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds."""
     means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
     se = max(chain_se(r) for k in expected for r in rows[k])
+    n = lab.scale.chains * len(lab.seeds)
+    none = "" if any(means.values()) else (
+        f" No agent completed a single subtask in {n} chains; a first-task success rate as high as "
+        f"{1 - 0.05 ** (1 / n):.0%} would still give that with 5% probability."
+    )
     bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
     return (
         f"{ordering(means, expected)} With {lab.scale.chains} chains per agent and seed "
         f"({len(lab.seeds)} seed(s)) the standard error of one average length is up to {se:.2f}, so gaps "
         f"below about {2 * se:.2f} are within chance. On the same chains the scripted expert reaches "
-        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.\n\n"
-        f"What limits it: {LIMITS[lab.scale_name]}\n"
+        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}\n\n"
+        f"What limits it: {LIMITS[lab.scale_name]} Chain success at the random floor says how small the run "
+        "is, not which variant of the method is better.\n"
     )

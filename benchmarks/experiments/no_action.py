@@ -32,7 +32,7 @@ WITHOUT, WITH = "demos only", "demos + hand no_action"
 def main() -> None:
     x = lab.Lab("no_action", lab.parse_args(__doc__))
     unseen = json.loads(lab.UNSEEN.read_text())
-    goals = {where: {k: [] for k in (WITHOUT, WITH)} for where in ("D", "D, unseen instructions")}
+    goals = {where: {k: [] for k in (WITHOUT, WITH, lab.COPY)} for where in ("D", "D, unseen instructions")}
     chains = {where: {k: [] for k in (WITHOUT, WITH, lab.CEILING, lab.FLOOR)} for where in goals}
     sizes = {}
     for seed in x.seeds:
@@ -48,6 +48,8 @@ def main() -> None:
                 words = lab.UNSEEN if where != "D" else None
                 name = f"GR-MG, goals from {label}"
                 chains[where][label].append(x.chains("grmg", seed, policy, goalgen, instructions=words, name=name))
+        for where, folder in tests.items():  # goalgen: either run serves, only its image size and offset are used
+            goals[where][lab.COPY].append(x.copy_current(goalgen, folder, "all", seed))
         for label, report in x.bounds(seed).items():
             for where in chains:
                 chains[where][label].append(report)
@@ -58,13 +60,17 @@ def main() -> None:
         sections.append(lab.chain_table(chains[where], {}, where=f"on {where}"))
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
-            reading.append(f"- Goal {metric.upper()}, {where}: {lab.ordering(values, [WITH, WITHOUT])}")
+            reading.append(f"- Goal {metric.upper()}, {where}: {lab.ordering(values, [WITH, WITHOUT], digits=3)}")
+        reading.append(f"- Against the reference, {where}: {lab.versus_copy(goals[where])}")
         reading.append(f"- Chains, {where}: " + lab.chain_reading(x, chains[where], [WITH, WITHOUT]).split("\n")[0])
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",
         [*sections, "The paper reports no number for this comparison on CALVIN (it has no action-free data); "
          "its claim is the direction: action-free data helps the goal generator generalise.\n",
-         "## Reading\n", "\n".join(reading) + "\n", f"What limits it: {lab.LIMITS[x.scale_name]}\n"],
+         "## Reading\n", "\n".join(reading) + "\n",
+         "What limits it: " + x.goal_limits() + " The hand episodes show the same tasks in the same scenes from a body "
+         "that looks different (a gripper with no arm), so with this little data they may as easily blur what "
+         "the arm looks like as help the generator generalise.\n"],
         {"data": sizes, "unseen_instructions": unseen, "results": {"goal_images": goals, "chains": chains}},
     )
 
