@@ -59,9 +59,11 @@ def test_write_saves_markdown_and_json_with_settings_and_steps(reports, tmp_path
     x = lab.Lab("probe", args)
     x.steps.append({"label": "data full seed 0", "wall_s": 12.0, "reused": True, "command": ["grmg", "data"]})
     table = lab.markdown_table("T", lab.CHAIN_HEADERS, lab.chain_rows({k: [v] for k, v in reports.items()}, {}))
-    x.write("Probe", [table], {"results": reports})
+    sizes = {0: {"train (A-C)": {"full": {"episodes": 200, "frames": 12345}}}}
+    x.write("Probe", [table], {"data": sizes, "results": reports})
     md = (tmp_path / "results" / "probe.md").read_text()
     assert "| hurried expert |" in md and "data full seed 0" in md and "seeds [0, 1]" in md
+    assert "Data, seed 0: train (A-C) 200 full episodes / 12,345 frames." in md
     saved = json.loads((tmp_path / "results" / "probe.json").read_text())
     assert saved["settings"]["scale"] == "tiny" and saved["settings"]["chains"] == 10
     assert saved["results"]["random"]["avg_len"] == reports["random"]["avg_len"]

@@ -98,6 +98,18 @@ class _CopyCurrent:
         return current
 
 
+def _data_lines(sizes: dict) -> list[str]:
+    """'Data, seed 0: train (A-C) 200 full episodes / 9,876 frames; ...' for each seed."""
+    lines = []
+    for seed, parts in sizes.items():
+        described = [
+            f"{part} " + " + ".join(f"{v['episodes']} {a} episodes / {v['frames']:,} frames" for a, v in anns.items())
+            for part, anns in parts.items()
+        ]
+        lines.append(f"Data, seed {seed}: " + "; ".join(described) + ".\n")
+    return lines
+
+
 def _final_loss(run: Path) -> dict:
     """A training run's last logged loss (so a table of zeros still shows whether the models learnt)."""
     log = run / "log.jsonl"
@@ -321,6 +333,7 @@ class Lab:
               f"{s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps, "
               f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
               "on 2 shared cores, one of them busy with another job.\n",
+              *_data_lines(data.get("data", {})),
               f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
               f"{fresh / 60:.1f} min of it new; the rest reused from the work folder: an earlier run or another "
               "experiment's identical step, its time as first measured).\n",
