@@ -457,11 +457,27 @@ LIMITS = {
 }
 
 
+def _solved(reports: list[dict]) -> dict[str, tuple[int, int]]:
+    """Tasks with at least one success in these chain reports: (successes, attempts) summed."""
+    total: dict[str, list[int]] = {}
+    for r in reports:
+        for task, v in r["per_task"].items():
+            row = total.setdefault(task, [0, 0])
+            row[0] += int(v["successes"])
+            row[1] += int(v["attempts"])
+    return {task: (s, a) for task, (s, a) in total.items() if s}
+
+
 def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) -> str:
     """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds."""
     means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
     se = max(chain_se(r) for k in expected for r in rows[k])
     n = lab.scale.chains * len(lab.seeds)
+    solved = "; ".join(
+        f"{k}: " + ", ".join(f"{task} {s}/{a}" for task, (s, a) in sorted(tasks.items()))
+        for k in expected if (tasks := _solved(rows[k]))
+    )
+    solved = f" Subtasks the learnt agents solved (successes/attempts over all seeds): {solved}." if solved else ""
     none = "" if any(means.values()) else (
         f" No agent completed a single subtask in {n} chains; a first-task success rate as high as "
         f"{1 - 0.05 ** (1 / n):.0%} would still give that with 5% probability."
@@ -471,7 +487,7 @@ def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) ->
         f"{ordering(means, expected)} With {lab.scale.chains} chains per agent and seed "
         f"({len(lab.seeds)} seed(s)) the standard error of one average length is up to {se:.2f}, so gaps "
         f"below about {2 * se:.2f} are within chance. On the same chains the scripted expert reaches "
-        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}\n\n"
+        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n\n"
         f"What limits it: {LIMITS[lab.scale_name]} Chain success at the random floor says how small the run "
         "is, not which variant of the method is better.\n"
     )
