@@ -29,8 +29,8 @@ def main() -> None:
         sizes[seed] = {"train (A-C)": x.sizes(full), "test (D)": x.sizes(test)}
         for label, progress in (("with progress", True), ("w/o progress", False)):
             goalgen = x.goalgen(full, seed, progress=progress)
-            held[label].append(x.goal_images(goalgen, full, "heldout", seed))
-            on_d[label].append(x.goal_images(goalgen, test, "all", seed))
+            held[label].append(x.goal_images(goalgen, full, "heldout", seed, name=label))
+            on_d[label].append(x.goal_images(goalgen, test, "all", seed, name=label))
         # goalgen: either run serves, only its image size and goal offset are used
         held[COPY].append(x.copy_current(goalgen, full, "heldout", seed))
         on_d[COPY].append(x.copy_current(goalgen, test, "all", seed))

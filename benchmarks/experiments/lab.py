@@ -281,11 +281,11 @@ class Lab:
         `seed` runs; neither reads the instruction, so they also bound the unseen-instructions runs."""
         return {CEILING: self.chains("expert", seed, name=CEILING), FLOOR: self.chains("random", seed, name=FLOOR)}
 
-    def goal_images(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
+    def goal_images(self, goalgen: Path, data: Path, split: str, seed: int, name: str = "") -> dict:
         argv = ["eval", "--goal-images", "--goalgen", str(goalgen), "--data", str(data), "--split", split,
                 "--samples", str(self.scale.goal_samples), "--seed", str(seed), "--quiet"]
         out = self._named("evals", f"goals-s{seed}", argv).with_suffix(".json")
-        self._step("eval", f"goal images ({_short(goalgen)} on {data.name}, {split}) seed {seed}", out,
+        self._step("eval", f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}", out,
                    [*argv, "--out", str(out)])
         return json.loads(out.read_text())
 
@@ -479,14 +479,15 @@ def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) ->
     )
     solved = f" Subtasks the learnt agents solved (successes/attempts over all seeds): {solved}." if solved else ""
     none = "" if any(means.values()) else (
-        f" No agent completed a single subtask in {n} chains; a first-task success rate as high as "
+        f" No learnt agent completed a single subtask in its {n} chains; a first-task success rate as high as "
         f"{1 - 0.05 ** (1 / n):.0%} would still give that with 5% probability."
     )
     bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
     return (
-        f"{ordering(means, expected)} With {lab.scale.chains} chains per agent and seed "
-        f"({len(lab.seeds)} seed(s)) the standard error of one average length is up to {se:.2f}, so gaps "
-        f"below about {2 * se:.2f} are within chance. On the same chains the scripted expert reaches "
+        f"{ordering(means, expected)} {lab.scale.chains} chains per agent and seed, {len(lab.seeds)} seed(s)"
+        + (f": the standard error of one average length is up to {se:.2f}, so gaps below about {2 * se:.2f} "
+           "are within chance." if se else ".")
+        + " On the same chains the scripted expert reaches "
         f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n\n"
         f"What limits it: {LIMITS[lab.scale_name]} Chain success at the random floor says how small the run "
         "is, not which variant of the method is better.\n"

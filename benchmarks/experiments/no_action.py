@@ -44,7 +44,7 @@ def main() -> None:
         for label, data in ((WITHOUT, full), (WITH, mixed)):
             goalgen = x.goalgen(data, seed)
             for where, folder in tests.items():
-                goals[where][label].append(x.goal_images(goalgen, folder, "all", seed))
+                goals[where][label].append(x.goal_images(goalgen, folder, "all", seed, name=label))
                 words = lab.UNSEEN if where != "D" else None
                 name = f"GR-MG, goals from {label}"
                 chains[where][label].append(x.chains("grmg", seed, policy, goalgen, instructions=words, name=name))
@@ -57,7 +57,7 @@ def main() -> None:
     for where in goals:
         sections.append(lab.markdown_table(f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"],
                                            lab.goal_rows(goals[where])).replace("# ", "## ", 1))
-        sections.append(lab.chain_table(chains[where], {}, where=f"on {where}"))
+        sections.append(lab.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
             reading.append(f"- Goal {metric.upper()}, {where}: {lab.ordering(values, [WITH, WITHOUT], digits=3)}")
