@@ -43,6 +43,7 @@ def main() -> None:
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in rows[k]])[0] for k in PAPER}
             reading.append(f"{metric.upper()} on {where}: {lab.ordering(values, list(PAPER), digits=3)}")
+        reading.append(f"Paired on {where}, {lab.paired(rows, *PAPER)}.")
         reading.append(f"Against the reference on {where}: {lab.versus_copy(rows)}")
     x.write(
         "Table II: goal images with and without progress",

@@ -413,6 +413,15 @@ def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
 COPY = "copy the current frame (reference)"
 
 
+def paired(rows: dict[str, list[dict]], a: str, b: str) -> str:
+    """Per-seed differences a - b in PSNR and SSIM: both were scored on the same frames of a seed, so
+    these say more than the spread of either row, which also carries how the seeds' data differ."""
+    def diffs(metric: str, fmt: str) -> str:
+        pairs = zip(rows[a], rows[b], strict=True)
+        return ", ".join(fmt.format(x["scores"][metric] - y["scores"][metric]) for x, y in pairs)
+    return f"per seed, {a} minus {b}: PSNR {diffs('psnr', '{:+.2f}')} dB, SSIM {diffs('ssim', '{:+.3f}')}"
+
+
 def versus_copy(rows: dict[str, list[dict]]) -> str:
     """How each generator's PSNR and SSIM compare with copying the current frame (the `COPY` row)."""
     def mean(label: str, metric: str) -> float:

@@ -61,6 +61,7 @@ def main() -> None:
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
             reading.append(f"- Goal {metric.upper()}, {where}: {lab.ordering(values, [WITH, WITHOUT], digits=3)}")
+        reading.append(f"- Paired, {where}: {lab.paired(goals[where], WITH, WITHOUT)}.")
         reading.append(f"- Against the reference, {where}: {lab.versus_copy(goals[where])}")
         reading.append(f"- Chains, {where}: " + lab.chain_reading(x, chains[where], [WITH, WITHOUT]).split("\n")[0])
     x.write(
