@@ -48,6 +48,10 @@ def test_tables_and_ordering(reports) -> None:
     goals = lab.goal_rows({"g": [{"scores": {"mse": 10.0, "psnr": 20.0, "ssim": 0.5}},
                                  {"scores": {"mse": 20.0, "psnr": 22.0, "ssim": 0.7}}]})
     assert goals == [["g", "15.0 ± 7.1", "21.00 ± 1.41", "0.600 ± 0.141"]]
+    two = {"a": [{"scores": {"psnr": 20.0, "ssim": 0.6}}, {"scores": {"psnr": 21.0, "ssim": 0.5}}],
+           lab.COPY: [{"scores": {"psnr": 19.0, "ssim": 0.7}}, {"scores": {"psnr": 22.0, "ssim": 0.7}}]}
+    assert lab.paired(two, "a", lab.COPY).endswith("PSNR +1.00, -1.00 dB, SSIM -0.100, -0.200")
+    assert lab.versus_copy(two).startswith("a does not beat copying the current frame (PSNR 20.50 vs 20.50")
     assert "It matches" in lab.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])
     assert "does not match" in lab.ordering({"a": 1.0, "b": 2.0}, ["a", "b"])
     assert "cannot show" in lab.ordering({"a": 0.0, "b": 0.0}, ["a", "b"])
