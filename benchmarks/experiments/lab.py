@@ -110,7 +110,7 @@ def _data_lines(sizes: dict) -> list[str]:
     return lines
 
 
-def _final_loss(run: Path) -> dict:
+def final_loss(run: Path) -> dict:
     """A training run's last logged loss (so a table of zeros still shows whether the models learnt)."""
     log = run / "log.jsonl"
     if not log.is_file():
@@ -142,7 +142,7 @@ class Lab:
         marker = out.with_name(out.name + ".done.json")
         if marker.exists():
             done = json.loads(marker.read_text())
-            self.steps.append({**done, "label": label, "reused": True, **_final_loss(out)})
+            self.steps.append({**done, "label": label, "reused": True, **final_loss(out)})
             return done
         resume = resumable and out.is_dir() and any(out.glob("checkpoints/step_*"))
         if out.exists() and not resume:
@@ -159,7 +159,7 @@ class Lab:
         done = {"kind": kind, "label": label, "command": ["grmg", *argv], "out": str(out),
                 "wall_s": round(wall, 1), "resumed": resume}
         marker.write_text(json.dumps(done, indent=1))
-        self.steps.append({**done, "reused": False, **_final_loss(out)})
+        self.steps.append({**done, "reused": False, **final_loss(out)})
         print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
         return done
 
@@ -314,11 +314,12 @@ class Lab:
             "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)", "python": platform.python_version(),
         }
 
-    def write_chains(self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict) -> None:
+    def write_chains(self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict,
+                     note: str = "") -> None:
         """A chain experiment's report: the table with the paper's numbers, its reading, the settings."""
         reading = chain_reading(self, rows, list(paper))
-        self.write(title, [chain_table(rows, paper), "## Reading\n", reading], {**data, "paper_avg_len": paper,
-                                                                                "results": rows})
+        self.write(title, [chain_table(rows, paper), "## Reading\n", reading, *([note] if note else [])],
+                   {**data, "paper_avg_len": paper, "results": rows})
 
     def write(self, title: str, sections: list[str], data: dict) -> None:
         """Print and save results/experiments/<name>.md and .json with the settings, every step's
@@ -391,8 +392,8 @@ def chain_table(rows: dict[str, list[dict]], paper: dict[str, float | None], whe
 
 MODEL_PX = {"tiny": 16, "cpu": 64, "gpu": 128}  # the goal generator configs' image sizes
 GOAL_LIMITS = (
-    "{n} goal images per score and {seeds} seed(s): with one seed a gap of a few tenths of a dB between two "
-    "training runs is within run-to-run variation (more seeds measure it). Scores are at the "
+    "{n} goal images per score and {seeds} seed(s): a gap of a few tenths of a dB between two training runs "
+    "can be run-to-run variation (the paired per-seed differences show how much it varies). Scores are at the "
     "generator's {px} px, where a blurred copy of the scene already scores well; copying the current frame is "
     "the bar a useful goal generator has to clear."
 )
@@ -436,7 +437,7 @@ def versus_copy(rows: dict[str, list[dict]]) -> str:
     return "; ".join(parts) + "."
 
 
-def ordering(values: dict[str, float], expected: list[str], digits: int = 2) -> str:
+def ordering(values: dict[str, float], expected: list[str], digits: int = 2, whose: str = "the paper's order") -> str:
     """Whether `values` fall in the paper's order `expected` (best first), said in a sentence."""
     got = sorted(values, key=lambda k: -values[k])
     listed = ", ".join(f"{k} {values[k]:.{digits}f}" for k in got)
@@ -447,7 +448,7 @@ def ordering(values: dict[str, float], expected: list[str], digits: int = 2) -> 
         verdict = "matches"
     else:
         verdict = "does not match"
-    return f"Measured order (best first): {listed}. It {verdict} the paper's order ({' > '.join(expected)})."
+    return f"Measured order (best first): {listed}. It {verdict} {whose} ({' > '.join(expected)})."
 
 
 LIMITS = {
@@ -477,7 +478,7 @@ def _solved(reports: list[dict]) -> dict[str, tuple[int, int]]:
     return {task: (s, a) for task, (s, a) in total.items() if s}
 
 
-def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) -> str:
+def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str], whose: str = "the paper's order") -> str:
     """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds."""
     means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
     se = max(chain_se(r) for k in expected for r in rows[k])
@@ -493,7 +494,8 @@ def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str]) ->
     )
     bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
     return (
-        f"{ordering(means, expected)} {lab.scale.chains} chains per agent and seed, {len(lab.seeds)} seed(s)"
+        f"{ordering(means, expected, whose=whose)} {lab.scale.chains} chains per agent and seed, "
+        f"{len(lab.seeds)} seed(s)"
         + (f": the standard error of one average length is up to {se:.2f}, so gaps below about {2 * se:.2f} "
            "are within chance." if se else ".")
         + " On the same chains the scripted expert reaches "

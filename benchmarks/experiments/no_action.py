@@ -27,6 +27,7 @@ import json
 import lab
 
 WITHOUT, WITH = "demos only", "demos + hand no_action"
+CLAIM = "the paper's claimed direction"
 
 
 def main() -> None:
@@ -60,10 +61,12 @@ def main() -> None:
         sections.append(lab.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):
             values = {k: lab.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
-            reading.append(f"- Goal {metric.upper()}, {where}: {lab.ordering(values, [WITH, WITHOUT], digits=3)}")
+            order = lab.ordering(values, [WITH, WITHOUT], digits=3, whose=CLAIM)
+            reading.append(f"- Goal {metric.upper()}, {where}: {order}")
         reading.append(f"- Paired, {where}: {lab.paired(goals[where], WITH, WITHOUT)}.")
         reading.append(f"- Against the reference, {where}: {lab.versus_copy(goals[where])}")
-        reading.append(f"- Chains, {where}: " + lab.chain_reading(x, chains[where], [WITH, WITHOUT]).split("\n")[0])
+        first = lab.chain_reading(x, chains[where], [WITH, WITHOUT], CLAIM).split("\n")[0]
+        reading.append(f"- Chains, {where}: {first}")
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",
         [*sections, "The paper reports no number for this comparison on CALVIN (it has no action-free data); "

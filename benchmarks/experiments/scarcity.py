@@ -28,6 +28,7 @@ def main() -> None:
     x = lab.Lab("scarcity", lab.parse_args(__doc__))
     rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, lab.CEILING, lab.FLOOR]}
     sizes = {}
+    losses: dict[str, list[float | None]] = {k: [] for k in PAPER}
     for seed in x.seeds:
         full, play = x.data("full", seed), x.data("play", seed)
         tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
@@ -41,10 +42,14 @@ def main() -> None:
         }
         for label, (pol, gen) in agents.items():
             rows[label].append(x.chains("grmg", seed, pol, gen, name=label))
+            losses[label].append(lab.final_loss(pol).get("final_loss"))
         for label, report in x.bounds(seed).items():
             rows[label].append(report)
     title = "Table I (bottom): 10% of the fully-annotated data, with and without play pretraining"
-    x.write_chains(title, rows, PAPER, {"data": sizes})
+    fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items())
+    x.write_chains(title, rows, PAPER, {"data": sizes, "final_policy_loss": losses},
+                   note=f"Last logged training loss of each policy per seed (its fit to its own training data, "
+                   f"not a held-out score; lower is better): {fit}.\n")
 
 
 if __name__ == "__main__":
