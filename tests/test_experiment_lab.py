@@ -14,6 +14,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "experiments"))
 import lab
+import tables
 
 from grmg.rollout.agents import RandomAgent
 from grmg.rollout.chains import evaluate
@@ -37,24 +38,24 @@ def test_chain_se_is_the_standard_error_of_the_chains_lengths(reports) -> None:
     report = reports["hurried expert"]
     lengths = [r["completed"] for r in report["results"]]
     assert statistics.fmean(lengths) == pytest.approx(report["avg_len"])
-    assert lab.chain_se(report) == pytest.approx(statistics.pstdev(lengths) / math.sqrt(len(lengths)))
+    assert tables.chain_se(report) == pytest.approx(statistics.pstdev(lengths) / math.sqrt(len(lengths)))
 
 
 def test_tables_and_ordering(reports) -> None:
-    rows = lab.chain_rows({k: [v] for k, v in reports.items()}, {"random": 0.5})
+    rows = tables.chain_rows({k: [v] for k, v in reports.items()}, {"random": 0.5})
     assert [r[0] for r in rows] == ["hurried expert", "random"]
     assert rows[0][6].startswith(f"{reports['hurried expert']['avg_len']:.2f} ± ")
     assert rows[1][7] == "0.50" and rows[0][7] == ""
-    goals = lab.goal_rows({"g": [{"scores": {"mse": 10.0, "psnr": 20.0, "ssim": 0.5}},
+    goals = tables.goal_rows({"g": [{"scores": {"mse": 10.0, "psnr": 20.0, "ssim": 0.5}},
                                  {"scores": {"mse": 20.0, "psnr": 22.0, "ssim": 0.7}}]})
     assert goals == [["g", "15.0 ± 7.1", "21.00 ± 1.41", "0.600 ± 0.141"]]
     two = {"a": [{"scores": {"psnr": 20.0, "ssim": 0.6}}, {"scores": {"psnr": 21.0, "ssim": 0.5}}],
-           lab.COPY: [{"scores": {"psnr": 19.0, "ssim": 0.7}}, {"scores": {"psnr": 22.0, "ssim": 0.7}}]}
-    assert lab.paired(two, "a", lab.COPY).endswith("PSNR +1.00, -1.00 dB, SSIM -0.100, -0.200")
-    assert lab.versus_copy(two).startswith("a does not beat copying the current frame (PSNR 20.50 vs 20.50")
-    assert "It matches" in lab.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])
-    assert "does not match" in lab.ordering({"a": 1.0, "b": 2.0}, ["a", "b"])
-    assert "cannot show" in lab.ordering({"a": 0.0, "b": 0.0}, ["a", "b"])
+           tables.COPY: [{"scores": {"psnr": 19.0, "ssim": 0.7}}, {"scores": {"psnr": 22.0, "ssim": 0.7}}]}
+    assert tables.paired(two, "a", tables.COPY).endswith("PSNR +1.00, -1.00 dB, SSIM -0.100, -0.200")
+    assert tables.versus_copy(two).startswith("a does not beat copying the current frame (PSNR 20.50 vs 20.50")
+    assert "It matches" in tables.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])
+    assert "does not match" in tables.ordering({"a": 1.0, "b": 2.0}, ["a", "b"])
+    assert "cannot show" in tables.ordering({"a": 0.0, "b": 0.0}, ["a", "b"])
 
 
 def test_write_saves_markdown_and_json_with_settings_and_steps(reports, tmp_path, monkeypatch) -> None:
@@ -62,7 +63,7 @@ def test_write_saves_markdown_and_json_with_settings_and_steps(reports, tmp_path
     args = argparse.Namespace(scale="tiny", seeds=2, workers=1, work=tmp_path / "work")
     x = lab.Lab("probe", args)
     x.steps.append({"label": "data full seed 0", "wall_s": 12.0, "reused": True, "command": ["grmg", "data"]})
-    table = lab.markdown_table("T", lab.CHAIN_HEADERS, lab.chain_rows({k: [v] for k, v in reports.items()}, {}))
+    table = tables.chain_table({k: [v] for k, v in reports.items()}, {})
     sizes = {0: {"train (A-C)": {"full": {"episodes": 200, "frames": 12345}}}}
     x.write("Probe", [table], {"data": sizes, "results": reports})
     md = (tmp_path / "results" / "probe.md").read_text()

@@ -19,13 +19,14 @@ benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (
 from __future__ import annotations
 
 import lab
+import tables
 
 PAPER = {"GR-MG": 4.04, "w/o progress": 3.76, "w/o text": 3.46, "w/o goal image": 3.42}
 
 
 def main() -> None:
     x = lab.Lab("ablations", lab.parse_args(__doc__))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, lab.CEILING, lab.FLOOR]}
+    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, tables.CEILING, tables.FLOOR]}
     sizes = {}
     for seed in x.seeds:
         full = x.data("full", seed)

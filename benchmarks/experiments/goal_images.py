@@ -13,9 +13,10 @@ held-out episodes of the A-C folder and on every D episode. The prompt's progres
 from __future__ import annotations
 
 import lab
+import tables
 
 PAPER = {"with progress": (19.12, 0.730), "w/o progress": (18.82, 0.721)}
-COPY = lab.COPY
+COPY = tables.COPY
 HEADERS = ["goal generator", "MSE", "PSNR (dB)", "SSIM"]
 
 
@@ -36,15 +37,15 @@ def main() -> None:
         on_d[COPY].append(x.copy_current(goalgen, test, "all", seed))
     sections = []
     for title, rows in (("Held-out episodes of A-C", held), ("Variant D (never trained on)", on_d)):
-        sections.append(lab.markdown_table(title, HEADERS, lab.goal_rows(rows)).replace("# ", "## ", 1))
+        sections.append(tables.markdown_table(title, HEADERS, tables.goal_rows(rows)).replace("# ", "## ", 1))
     paper = ", ".join(f"{k} PSNR {p:.2f} / SSIM {s:.3f}" for k, (p, s) in PAPER.items())
     reading = []
     for where, rows in (("held-out A-C", held), ("D", on_d)):
         for metric in ("psnr", "ssim"):
-            values = {k: lab.mean_sd([e["scores"][metric] for e in rows[k]])[0] for k in PAPER}
-            reading.append(f"{metric.upper()} on {where}: {lab.ordering(values, list(PAPER), digits=3)}")
-        reading.append(f"Paired on {where}, {lab.paired(rows, *PAPER)}.")
-        reading.append(f"Against the reference on {where}: {lab.versus_copy(rows)}")
+            values = {k: tables.mean_sd([e["scores"][metric] for e in rows[k]])[0] for k in PAPER}
+            reading.append(f"{metric.upper()} on {where}: {tables.ordering(values, list(PAPER), digits=3)}")
+        reading.append(f"Paired on {where}, {tables.paired(rows, *PAPER)}.")
+        reading.append(f"Against the reference on {where}: {tables.versus_copy(rows)}")
     x.write(
         "Table II: goal images with and without progress",
         [*sections, f"Paper (CALVIN): {paper}.\n", "## Reading\n", "\n".join(f"- {r}" for r in reading) + "\n",

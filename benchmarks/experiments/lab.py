@@ -15,13 +15,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
-import itertools
 import json
-import math
 import os
 import platform
 import shutil
-import statistics
 import subprocess
 import sys
 import time
@@ -31,11 +28,20 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path[:0] = [str(ROOT / "benchmarks"), str(ROOT)]  # this checkout's grmg, not another install's
-from report import markdown_table  # noqa: E402  (benchmarks/report.py, shared with the other benchmarks)
+sys.path.insert(0, str(ROOT))  # this checkout's grmg, not another install's
+from tables import (  # noqa: E402  (this folder's table module)
+    CEILING,
+    FLOOR,
+    GOAL_LIMITS,
+    LIMITS,
+    MODEL_PX,
+    chain_reading,
+    chain_table,
+    data_lines,
+    markdown_table,
+)
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "experiments"
-CEILING, FLOOR = "scripted expert (ceiling)", "random agent (floor)"
 UNSEEN = Path(__file__).resolve().parent / "unseen_instructions.json"
 
 
@@ -96,18 +102,6 @@ class _CopyCurrent:
 
     def generate(self, current: np.ndarray, texts: list[str], progress: list[float], seed: int = 0) -> np.ndarray:
         return current
-
-
-def _data_lines(sizes: dict) -> list[str]:
-    """'Data, seed 0: train (A-C) 200 full episodes / 9,876 frames; ...' for each seed."""
-    lines = []
-    for seed, parts in sizes.items():
-        described = [
-            f"{part} " + " + ".join(f"{v['episodes']} {a} episodes / {v['frames']:,} frames" for a, v in anns.items())
-            for part, anns in parts.items()
-        ]
-        lines.append(f"Data, seed {seed}: " + "; ".join(described) + ".\n")
-    return lines
 
 
 def final_loss(run: Path) -> dict:
@@ -314,10 +308,14 @@ class Lab:
             "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)", "python": platform.python_version(),
         }
 
+    def reading(self, rows: dict[str, list[dict]], expected: list[str], whose: str = "the paper's order") -> str:
+        """The paragraph under a chain table at this experiment's scale, seeds and chain count."""
+        return chain_reading(rows, expected, self.scale.chains, len(self.seeds), self.scale_name, whose)
+
     def write_chains(self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict,
                      note: str = "") -> None:
         """A chain experiment's report: the table with the paper's numbers, its reading, the settings."""
-        reading = chain_reading(self, rows, list(paper))
+        reading = self.reading(rows, list(paper))
         self.write(title, [chain_table(rows, paper), "## Reading\n", reading, *([note] if note else [])],
                    {**data, "paper_avg_len": paper, "results": rows})
 
@@ -334,7 +332,7 @@ class Lab:
               f"{s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps, "
               f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
               "on 2 shared cores, one of them busy with another job.\n",
-              *_data_lines(data.get("data", {})),
+              *data_lines(data.get("data", {})),
               f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
               f"{fresh / 60:.1f} min of it new; the rest reused from the work folder: an earlier run or another "
               "experiment's identical step, its time as first measured).\n",
@@ -350,156 +348,3 @@ class Lab:
         walls = {"invocation": round(wall, 1), "new_steps": round(fresh, 1), "all_steps": round(recorded, 1)}
         payload = {"experiment": self.name, "settings": self.settings(), **data, "steps": self.steps, "wall_s": walls}
         (RESULTS / f"{self.name}.json").write_text(json.dumps(payload, indent=1))
-
-
-# -- tables -----------------------------------------------------------------------------------
-
-
-def mean_sd(values: list[float]) -> tuple[float, float]:
-    return statistics.fmean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
-
-
-def chain_se(report: dict) -> float:
-    """Standard error of the average length over one evaluation's chains (from 1..5 success rates)."""
-    rates, n = report["success_rates"], report["chains"]
-    counts = [rates[i] - (rates[i + 1] if i + 1 < len(rates) else 0.0) for i in range(len(rates))]
-    mean = report["avg_len"]
-    var = sum(c * (k + 1 - mean) ** 2 for k, c in enumerate(counts)) + (1 - rates[0]) * mean**2
-    return math.sqrt(var / n)
-
-
-def chain_rows(rows: dict[str, list[dict]], paper: dict[str, float | None]) -> list[list[str]]:
-    """One table row per agent: success of 1..5 in a row (mean over seeds), average length (mean,
-    and over seeds the sd, or for one seed the standard error over chains), and the paper's number."""
-    out = []
-    for label, reports in rows.items():
-        rates = [statistics.fmean(r["success_rates"][i] for r in reports) for i in range(5)]
-        m, sd = mean_sd([r["avg_len"] for r in reports])
-        spread = sd if len(reports) > 1 else chain_se(reports[0])
-        ref = paper.get(label)
-        out.append([label, *[f"{100 * x:.0f}%" for x in rates], f"{m:.2f} ± {spread:.2f}",
-                    "" if ref is None else f"{ref:.2f}"])
-    return out
-
-
-CHAIN_HEADERS = ["agent", "1", "2", "3", "4", "5", "avg len", "paper"]
-
-
-def chain_table(rows: dict[str, list[dict]], paper: dict[str, float | None], where: str = "on D") -> str:
-    title = f"Chains of 5 {where} (success of 1..5 in a row, average length)"
-    return markdown_table(title, CHAIN_HEADERS, chain_rows(rows, paper)).replace("# ", "## ", 1)
-
-
-MODEL_PX = {"tiny": 16, "cpu": 64, "gpu": 128}  # the goal generator configs' image sizes
-GOAL_LIMITS = (
-    "{n} goal images per score and {seeds} seed(s): a gap of a few tenths of a dB between two training runs "
-    "can be run-to-run variation (the paired per-seed differences show how much it varies). Scores are at the "
-    "generator's {px} px, where a blurred copy of the scene already scores well; copying the current frame is "
-    "the bar a useful goal generator has to clear."
-)
-
-
-def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
-    """MSE, PSNR and SSIM, each the mean ± sd over seeds (the value alone for one seed)."""
-    out = []
-    for label, evals in rows.items():
-        cells = []
-        for metric, fmt in (("mse", "{:.1f}"), ("psnr", "{:.2f}"), ("ssim", "{:.3f}")):
-            m, sd = mean_sd([e["scores"][metric] for e in evals])
-            cells.append(f"{fmt.format(m)} ± {fmt.format(sd)}" if len(evals) > 1 else fmt.format(m))
-        out.append([label, *cells])
-    return out
-
-
-COPY = "copy the current frame (reference)"
-
-
-def paired(rows: dict[str, list[dict]], a: str, b: str) -> str:
-    """Per-seed differences a - b in PSNR and SSIM: both were scored on the same frames of a seed, so
-    these say more than the spread of either row, which also carries how the seeds' data differ."""
-    def diffs(metric: str, fmt: str) -> str:
-        pairs = zip(rows[a], rows[b], strict=True)
-        return ", ".join(fmt.format(x["scores"][metric] - y["scores"][metric]) for x, y in pairs)
-    return f"per seed, {a} minus {b}: PSNR {diffs('psnr', '{:+.2f}')} dB, SSIM {diffs('ssim', '{:+.3f}')}"
-
-
-def versus_copy(rows: dict[str, list[dict]]) -> str:
-    """How each generator's PSNR and SSIM compare with copying the current frame (the `COPY` row)."""
-    def mean(label: str, metric: str) -> float:
-        return statistics.fmean(e["scores"][metric] for e in rows[label])
-
-    parts = []
-    for label in (k for k in rows if k != COPY):
-        above = [m.upper() for m in ("psnr", "ssim") if mean(label, m) > mean(COPY, m)]
-        parts.append(f"{label} beats copying the current frame on {' and '.join(above)}" if above
-                     else f"{label} does not beat copying the current frame (PSNR {mean(label, 'psnr'):.2f} vs "
-                     f"{mean(COPY, 'psnr'):.2f} dB, SSIM {mean(label, 'ssim'):.3f} vs {mean(COPY, 'ssim'):.3f})")
-    return "; ".join(parts) + "."
-
-
-def ordering(values: dict[str, float], expected: list[str], digits: int = 2, whose: str = "the paper's order") -> str:
-    """Whether `values` fall in the paper's order `expected` (best first), said in a sentence."""
-    got = sorted(values, key=lambda k: -values[k])
-    listed = ", ".join(f"{k} {values[k]:.{digits}f}" for k in got)
-    ranked = [values[k] for k in expected]
-    if len(set(ranked)) == 1:
-        verdict = "cannot show"  # all tied: no order to compare
-    elif all(a > b for a, b in itertools.pairwise(ranked)):
-        verdict = "matches"
-    else:
-        verdict = "does not match"
-    return f"Measured order (best first): {listed}. It {verdict} {whose} ({' > '.join(expected)})."
-
-
-LIMITS = {
-    "tiny": "Both models are the `tiny` configurations (16 px images; a 2-layer policy of width 32, a goal "
-    "generator UNet of 16/32 channels), trained a few hundred steps on 200 demonstrations (10 per task, 20 tasks); "
-    "the paper trains far larger models, initialised from pretrained MAE and InstructPix2Pix weights, on CALVIN's "
-    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains.",
-    "small": "Both models are the `tiny` configurations (16 px images; a 2-layer policy of width 32, a goal "
-    "generator UNet of 16/32 channels), trained 1500 steps on 200 demonstrations (10 per task, 20 tasks); the "
-    "paper trains far larger models, initialised from pretrained MAE and InstructPix2Pix weights, on CALVIN's "
-    "~18k annotated trajectories and 1M frames of play, and evaluates 1000 chains.",
-    "cpu": "The `cpu` configurations (64 px) with their full training presets on a few hundred demonstrations: "
-    "still two orders of magnitude less data than CALVIN and no pretrained image weights.",
-    "gpu": "The `gpu` configurations (128 px) with their presets; still far less data than CALVIN and no "
-    "pretrained image weights.",
-}
-
-
-def _solved(reports: list[dict]) -> dict[str, tuple[int, int]]:
-    """Tasks with at least one success in these chain reports: (successes, attempts) summed."""
-    total: dict[str, list[int]] = {}
-    for r in reports:
-        for task, v in r["per_task"].items():
-            row = total.setdefault(task, [0, 0])
-            row[0] += int(v["successes"])
-            row[1] += int(v["attempts"])
-    return {task: (s, a) for task, (s, a) in total.items() if s}
-
-
-def chain_reading(lab: Lab, rows: dict[str, list[dict]], expected: list[str], whose: str = "the paper's order") -> str:
-    """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds."""
-    means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
-    se = max(chain_se(r) for k in expected for r in rows[k])
-    n = lab.scale.chains * len(lab.seeds)
-    solved = "; ".join(
-        f"{k}: " + ", ".join(f"{task} {s}/{a}" for task, (s, a) in sorted(tasks.items()))
-        for k in expected if (tasks := _solved(rows[k]))
-    )
-    solved = f" Subtasks the learnt agents solved (successes/attempts over all seeds): {solved}." if solved else ""
-    none = "" if any(means.values()) else (
-        f" No learnt agent completed a single subtask in its {n} chains; a first-task success rate as high as "
-        f"{1 - 0.05 ** (1 / n):.0%} would still give that with 5% probability."
-    )
-    bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
-    return (
-        f"{ordering(means, expected, whose=whose)} {lab.scale.chains} chains per agent and seed, "
-        f"{len(lab.seeds)} seed(s)"
-        + (f": the standard error of one average length is up to {se:.2f}, so gaps below about {2 * se:.2f} "
-           "are within chance." if se else ".")
-        + " On the same chains the scripted expert reaches "
-        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n\n"
-        f"What limits it: {LIMITS[lab.scale_name]} Chain success at the random floor says how small the run "
-        "is, not which variant of the method is better.\n"
-    )

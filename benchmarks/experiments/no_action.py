@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 
 import lab
+import tables
 
 WITHOUT, WITH = "demos only", "demos + hand no_action"
 CLAIM = "the paper's claimed direction"
@@ -33,8 +34,8 @@ CLAIM = "the paper's claimed direction"
 def main() -> None:
     x = lab.Lab("no_action", lab.parse_args(__doc__))
     unseen = json.loads(lab.UNSEEN.read_text())
-    goals = {where: {k: [] for k in (WITHOUT, WITH, lab.COPY)} for where in ("D", "D, unseen instructions")}
-    chains = {where: {k: [] for k in (WITHOUT, WITH, lab.CEILING, lab.FLOOR)} for where in goals}
+    goals = {where: {k: [] for k in (WITHOUT, WITH, tables.COPY)} for where in ("D", "D, unseen instructions")}
+    chains = {where: {k: [] for k in (WITHOUT, WITH, tables.CEILING, tables.FLOOR)} for where in goals}
     sizes = {}
     for seed in x.seeds:
         full, hand, test = x.data("full", seed), x.data("hand", seed), x.data("test", seed)
@@ -50,22 +51,22 @@ def main() -> None:
                 name = f"GR-MG, goals from {label}"
                 chains[where][label].append(x.chains("grmg", seed, policy, goalgen, instructions=words, name=name))
         for where, folder in tests.items():  # goalgen: either run serves, only its image size and offset are used
-            goals[where][lab.COPY].append(x.copy_current(goalgen, folder, "all", seed))
+            goals[where][tables.COPY].append(x.copy_current(goalgen, folder, "all", seed))
         for label, report in x.bounds(seed).items():
             for where in chains:
                 chains[where][label].append(report)
     sections, reading = [], []
     for where in goals:
-        sections.append(lab.markdown_table(f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"],
-                                           lab.goal_rows(goals[where])).replace("# ", "## ", 1))
-        sections.append(lab.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
+        sections.append(tables.markdown_table(f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"],
+                                           tables.goal_rows(goals[where])).replace("# ", "## ", 1))
+        sections.append(tables.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):
-            values = {k: lab.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
-            order = lab.ordering(values, [WITH, WITHOUT], digits=3, whose=CLAIM)
+            values = {k: tables.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
+            order = tables.ordering(values, [WITH, WITHOUT], digits=3, whose=CLAIM)
             reading.append(f"- Goal {metric.upper()}, {where}: {order}")
-        reading.append(f"- Paired, {where}: {lab.paired(goals[where], WITH, WITHOUT)}.")
-        reading.append(f"- Against the reference, {where}: {lab.versus_copy(goals[where])}")
-        first = lab.chain_reading(x, chains[where], [WITH, WITHOUT], CLAIM).split("\n")[0]
+        reading.append(f"- Paired, {where}: {tables.paired(goals[where], WITH, WITHOUT)}.")
+        reading.append(f"- Against the reference, {where}: {tables.versus_copy(goals[where])}")
+        first = x.reading(chains[where], [WITH, WITHOUT], CLAIM).split("\n")[0]
         reading.append(f"- Chains, {where}: {first}")
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",

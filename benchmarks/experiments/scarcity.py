@@ -19,6 +19,7 @@ chains. Writes benchmarks/results/experiments/scarcity.{json,md}.
 from __future__ import annotations
 
 import lab
+import tables
 
 WITH, WITHOUT, FULL = "GR-MG, 10% + play pretraining", "GR-MG, 10%, no pretraining", "GR-MG, 100% (reference)"
 PAPER = {FULL: 4.04, WITH: 3.11, WITHOUT: 2.33}  # the paper's order, best first
@@ -26,7 +27,7 @@ PAPER = {FULL: 4.04, WITH: 3.11, WITHOUT: 2.33}  # the paper's order, best first
 
 def main() -> None:
     x = lab.Lab("scarcity", lab.parse_args(__doc__))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, lab.CEILING, lab.FLOOR]}
+    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, tables.CEILING, tables.FLOOR]}
     sizes = {}
     losses: dict[str, list[float | None]] = {k: [] for k in PAPER}
     for seed in x.seeds:
