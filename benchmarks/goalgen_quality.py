@@ -31,6 +31,7 @@ from grmg.goalgen import GoalGenerator
 from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
 from grmg.train.checkpoint import load_checkpoint
 
+SAMPLER, STEPS = "ddim", 10  # the same sampler for every run, whatever each saved
 SWEEP = ((7.5, 2.5), (3.0, 1.5), (1.5, 1.2), (1.0, 1.0))  # (text, image) guidance
 
 
@@ -65,7 +66,7 @@ def main() -> int:
     for spec in args.runs:
         name, _, path = spec.partition("=")
         run = Path(path)
-        gen = GoalGenerator.from_checkpoint(run, device="cpu")
+        gen = GoalGenerator.from_checkpoint(run, device="cpu", sampler=SAMPLER, sample_steps=STEPS)
         start = time.perf_counter()
         scores = evaluate_goal_images(gen, args.data, settings, progress=False)
         wall = time.perf_counter() - start
@@ -73,13 +74,15 @@ def main() -> int:
             copy_scored = evaluate_goal_images(CopyCurrentFrame(gen.config), args.data, settings, progress=False)
         sweep = []
         for text, image in SWEEP[: 0 if args.sweep_samples == 0 else None]:
-            g = GoalGenerator.from_checkpoint(run, device="cpu", text_guidance=text, image_guidance=image)
+            g = GoalGenerator.from_checkpoint(
+                run, device="cpu", sampler=SAMPLER, sample_steps=STEPS, text_guidance=text, image_guidance=image
+            )
             s = evaluate_goal_images(g, args.data, replace(settings, samples=args.sweep_samples), progress=False)
             sweep.append({"text_guidance": text, "image_guidance": image, **s.to_json()})
         info = run_info(run)
         results["runs"][name] = {"run": str(run), **info, "scores": scores.to_json(), "eval_s": round(wall, 1),
                                  "guidance_sweep": sweep}  # fmt: skip
-        rows.append([name, f"{info['target']} / {info['prediction']}", info["step"], f"{info['loss_last']:.4f}",
+        rows.append([name, f"{info['target']} / {info['prediction']}", str(info["step"]), f"{info['loss_last']:.4f}",
                      f"{scores.mse:.0f}", f"{scores.psnr:.2f}", f"{scores.ssim:.3f}"])  # fmt: skip
         print(f"{name}: {scores.to_json()} ({wall:.0f} s)", flush=True)
     results["copy_current_frame"] = copy_scored.to_json()

@@ -18,6 +18,7 @@ import json
 import os
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -30,7 +31,7 @@ from grmg.datagen import GenerateConfig, generate
 from grmg.policy import Policy, PolicyModel
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, Observation, TabletopEnv
-from grmg.sim.runner import run_subtask
+from grmg.sim.runner import Agent, run_subtask
 from grmg.sim.tasks import TASKS, Task
 
 IMAGE_SIZE = 64  # recorded and rendered size
@@ -64,8 +65,19 @@ class PolicyAgent:
 
 
 def evaluate(policy: Policy, tasks: list[str], seeds: range, variant: str, max_steps: int) -> dict[str, list[bool]]:
+    """The policy given the oracle goal image, on each task from each reset seed."""
+    return evaluate_agents({"policy": lambda goal, _seed: PolicyAgent(policy, goal)}, tasks, seeds, variant, max_steps)[
+        "policy"
+    ]
+
+
+def evaluate_agents(
+    agents: dict[str, Callable[[np.ndarray, int], Agent]], tasks: list[str], seeds: range, variant: str, max_steps: int
+) -> dict[str, dict[str, list[bool]]]:
+    """Each agent, made from (oracle goal image, seed), on the same initial states: the state the scripted
+    expert's demonstration starts from (after its unrecorded setup), restored exactly for every agent."""
     env = TabletopEnv(EnvConfig(variant=variant, image_size=IMAGE_SIZE))  # act resizes, as the dataset does
-    results: dict[str, list[bool]] = {t: [] for t in tasks}
+    results: dict[str, dict[str, list[bool]]] = {a: {t: [] for t in tasks} for a in agents}
     for name in tasks:
         for seed in seeds:
             start: list = []
@@ -79,11 +91,16 @@ def evaluate(policy: Policy, tasks: list[str], seeds: range, variant: str, max_s
             except SetupFailed:
                 continue
             goal = env.observe().images["static"]
-            env.set_state(start[0])
-            agent = PolicyAgent(policy, goal)
-            ok = run_subtask(env, agent, TASKS[name], max_steps=max_steps).success
-            results[name].append(ok)
-            print(f"  {name} seed {seed}: expert {expert.success} ({expert.steps} steps), policy {ok}", flush=True)
+            outcome = []
+            for agent_name, make in agents.items():
+                env.set_state(start[0])
+                ok = run_subtask(env, make(goal, seed), TASKS[name], max_steps=max_steps).success
+                results[agent_name][name].append(ok)
+                outcome.append(f"{agent_name} {ok}")
+            print(
+                f"  {name} seed {seed}: expert {expert.success} ({expert.steps} steps), {', '.join(outcome)}",
+                flush=True,
+            )
     env.close()
     return results
 

@@ -70,6 +70,7 @@ def chain_row(name: str, report: dict, wall: float) -> dict:
 
 def markdown(card: dict) -> str:
     g = card["goal_images"]
+    c = g["copy_current_frame"]
     lines = [
         "# Model card: the shipped `default` GR-MG checkpoints",
         "",
@@ -97,6 +98,7 @@ def markdown(card: dict) -> str:
         "|---|---|---|---|---|",
         f"| generated ({g['settings']['sampler']}, {g['settings']['sample_steps']} steps) | {g['scores']['n']} | "
         f"{g['scores']['mse']:.0f} | {g['scores']['psnr']:.2f} | {g['scores']['ssim']:.3f} |",
+        f"| copy of the current frame (reference) | {c['n']} | {c['mse']:.0f} | {c['psnr']:.2f} | {c['ssim']:.3f} |",
         "",
         "## Chains of 5 tasks (CALVIN-style; success of the first k tasks in a row)",
         "",

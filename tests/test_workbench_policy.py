@@ -113,3 +113,16 @@ def test_stop_an_infeasible_task_and_a_bad_checkpoint(bench, tab, tmp_path):
     tab.click(panel.stop)
     wait_for(lambda: "Policy stopped" in bench.status.text, "the stop")
     assert bench.session.driver is None and not bench.session.recorder.active
+
+
+def test_a_fresh_workbench_runs_the_shipped_checkpoints(tmp_path):
+    """No checkpoint given: the panel is filled with the shipped `default` models and they drive the arm."""
+    with running_workbench(tmp_path / "recordings") as bench, controlling_tab(bench) as tab:
+        panel = bench.policy
+        assert (panel.policy_path.value, panel.goalgen_path.value) == ("default", "default")
+        start = bench.session.obs.ee_pos.copy()
+        _run(tab, bench, _feasible_block_task(bench).instructions[0], steps=3)
+        assert panel.agent.state.generations >= 1 and panel.agent.state.goal is not None
+        assert np.linalg.norm(bench.session.obs.ee_pos - start) > 1e-3
+        tab.click(panel.stop)
+        wait_for(lambda: panel.agent is None, "the agent to stop")

@@ -1,0 +1,59 @@
+"""What do generated goal images cost the policy? The same policy on the same initial states, given
+the oracle goal image (the final frame of the scripted expert's demonstration from that state) or
+driven by the GR-MG agent, which generates its goals with the goal generator as it goes.
+
+    MUJOCO_GL=egl python benchmarks/goal_source.py --policy CKPT --goalgen CKPT [--variant A]
+        [--tasks open_drawer,...] [--seeds 5] [--max-steps 80] [--out benchmarks/results/goal_source]
+
+Resets and restored states come from benchmarks/policy_learning.py's `evaluate_agents`; seeds start
+at 10000 (never used for training data). One torch thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import torch
+from policy_learning import DEFAULT_TASKS, PolicyAgent, evaluate_agents
+from report import RESULTS, add_out_option, markdown_table, save, settings
+
+from grmg.rollout.factory import GRMGAgentFactory
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", required=True, help="policy checkpoint or run folder (or 'default')")
+    ap.add_argument("--goalgen", required=True, help="goal generator checkpoint or run folder (or 'default')")
+    ap.add_argument("--variant", default="A", help="scene variant (default A)")
+    ap.add_argument("--tasks", default=DEFAULT_TASKS, help="comma-separated tasks (default: the six articulated ones)")
+    ap.add_argument("--seeds", type=int, default=5, help="initial states per task (default 5)")
+    ap.add_argument("--max-steps", type=int, default=80, help="steps allowed per task (default 80)")
+    add_out_option(ap, RESULTS / "goal_source")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    factory = GRMGAgentFactory(args.policy, args.goalgen, torch_threads=1)
+    policy, _ = factory.models()
+    agents = {
+        "oracle goal": lambda goal, _seed: PolicyAgent(policy, goal),
+        "generated goals (GR-MG agent)": lambda _goal, seed: factory(seed),
+    }
+    tasks = args.tasks.split(",")
+    start = time.perf_counter()
+    results = evaluate_agents(agents, tasks, range(10_000, 10_000 + args.seeds), args.variant, args.max_steps)
+    wall = time.perf_counter() - start
+    rows = []
+    for agent, per_task in results.items():
+        rates = [sum(v) / len(v) if v else float("nan") for v in per_task.values()]
+        rows.append([agent, *(f"{100 * r:.0f}%" for r in rates), f"**{100 * sum(rates) / len(rates):.0f}%**"])
+    md = markdown_table(f"Oracle vs generated goal images, variant {args.variant}", ["goals", *tasks, "mean"], rows)
+    md += f"\n{args.seeds} initial states per task, at most {args.max_steps} steps, {wall / 60:.1f} min.\n"
+    save(args.out, md, {"settings": settings(args), "results": results, "wall_s": wall})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
