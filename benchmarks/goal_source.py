@@ -32,10 +32,14 @@ def main() -> int:
     ap.add_argument("--tasks", default=DEFAULT_TASKS, help="comma-separated tasks (default: the six articulated ones)")
     ap.add_argument("--seeds", type=int, default=5, help="initial states per task (default 5)")
     ap.add_argument("--max-steps", type=int, default=80, help="steps allowed per task (default 80)")
+    ap.add_argument("--text-guidance", type=float, help="override the goal generator's text guidance")
+    ap.add_argument("--image-guidance", type=float, help="override the goal generator's image guidance")
     add_out_option(ap, RESULTS / "goal_source")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    factory = GRMGAgentFactory(args.policy, args.goalgen, torch_threads=1)
+    guidance = {"text_guidance": args.text_guidance, "image_guidance": args.image_guidance}
+    sampling = {k: v for k, v in guidance.items() if v is not None}
+    factory = GRMGAgentFactory(args.policy, args.goalgen, torch_threads=1, sampling=sampling)
     policy, _ = factory.models()
     agents = {
         "oracle goal": lambda goal, _seed: PolicyAgent(policy, goal),
@@ -49,7 +53,10 @@ def main() -> int:
     for agent, per_task in results.items():
         rates = [sum(v) / len(v) if v else float("nan") for v in per_task.values()]
         rows.append([agent, *(f"{100 * r:.0f}%" for r in rates), f"**{100 * sum(rates) / len(rates):.0f}%**"])
-    md = markdown_table(f"Oracle vs generated goal images, variant {args.variant}", ["goals", *tasks, "mean"], rows)
+    _, goalgen = factory.models()
+    title = f"Oracle vs generated goal images, variant {args.variant}"
+    title += f" (guidance text {goalgen.config.text_guidance}, image {goalgen.config.image_guidance})"
+    md = markdown_table(title, ["goals", *tasks, "mean"], rows)
     md += f"\n{args.seeds} initial states per task, at most {args.max_steps} steps, {wall / 60:.1f} min.\n"
     save(args.out, md, {"settings": settings(args), "results": results, "wall_s": wall})
     return 0
