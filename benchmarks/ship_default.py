@@ -35,14 +35,12 @@ def grmg(*args: str) -> tuple[dict, float]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.json"
         start = time.perf_counter()
-        cmd = [sys.executable, "-m", "grmg.cli", *args]
-        cmd += ["--out", str(out)] if "--goal-images" not in args else []
+        cmd = [sys.executable, "-m", "grmg.cli", *args, "--out", str(out)]
         result = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
         wall = time.perf_counter() - start
         if result.returncode:
             raise SystemExit(f"{' '.join(cmd)} failed:\n{result.stderr[-3000:]}")
-        data = json.loads(result.stdout) if "--goal-images" in args else json.loads(out.read_text())
-    return data, wall
+        return json.loads(out.read_text()), wall
 
 
 def training_command(run: str, kind: str) -> dict:
@@ -151,7 +149,6 @@ def main() -> int:
         args.data,
         "--samples",
         str(GOAL_SAMPLES),
-        "--json",
         "--quiet",
     )
     goal["wall_s"] = round(goal_wall, 1)

@@ -25,8 +25,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # this checkout's grmg, not another install's
 from tables import (  # noqa: E402  (this folder's table module)
@@ -92,16 +90,6 @@ def parse_args(doc: str) -> argparse.Namespace:
 
 def _key(argv: list[str]) -> str:
     return hashlib.sha1(json.dumps(argv).encode()).hexdigest()[:10]
-
-
-@dataclass(frozen=True)
-class _CopyCurrent:
-    """A goal "generator" that returns the current frame (duck-types GoalGenerator for the evaluation)."""
-
-    config: object
-
-    def generate(self, current: np.ndarray, texts: list[str], progress: list[float], seed: int = 0) -> np.ndarray:
-        return current
 
 
 def final_loss(run: Path) -> dict:
@@ -284,14 +272,10 @@ class Lab:
         return json.loads(out.read_text())
 
     def copy_current(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
-        """The reference a goal generator must beat: the current frame itself as the goal, scored on
-        exactly the frames `goal_images` scores (the product's evaluation, with a copying generator)."""
-        from grmg.goalgen import GoalGenerator
-        from grmg.rollout.goal_eval import GoalEvalSettings, evaluate_goal_images
-
-        config = GoalGenerator.from_checkpoint(goalgen).config
-        settings = GoalEvalSettings(samples=self.scale.goal_samples, split=split, seed=seed)
-        return {"scores": evaluate_goal_images(_CopyCurrent(config), data, settings, progress=False).to_json()}
+        """The reference a goal generator must beat: the current frame itself as the goal. `grmg eval
+        --goal-images` scores it on exactly the frames it scores the generator on, so this reads it from
+        that (cached) evaluation."""
+        return {"scores": self.goal_images(goalgen, data, split, seed)["copy_current_frame"]}
 
     def goal_limits(self) -> str:
         """What limits a goal-image comparison at this scale, for the report."""
