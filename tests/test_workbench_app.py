@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import urllib.request
 
 import cv2
@@ -206,6 +207,30 @@ def test_stopping_the_server_mid_recording_saves_an_interrupted_episode(bench, t
     meta = read_meta(path)
     assert meta.interrupted and meta.instruction == "turn on the light" and meta.task == "turn_on_light"
     assert not list(bench.config.recordings.glob("*.partial"))
+
+
+def test_the_tab_closing_while_the_server_stops_saves_the_episode_once(bench, tab):
+    """The tab's departure and the shutdown both save a running recording as interrupted; when they
+    race, one saves it and the other finds nothing to do (CI once saw the loser raise)."""
+    _record(tab, bench, frames=5)
+    start = threading.Barrier(4)
+    errors: list[BaseException] = []
+
+    def save() -> None:
+        start.wait()
+        try:
+            bench.record.finish_interrupted()
+        except BaseException as error:  # collected and asserted below
+            errors.append(error)
+
+    threads = [threading.Thread(target=save) for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert errors == []
+    (path,) = _episodes(bench)
+    assert read_meta(path).interrupted and not list(bench.config.recordings.glob("*.partial"))
 
 
 def test_variant_reset_and_gripper(bench, tab):

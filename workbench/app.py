@@ -105,8 +105,7 @@ class Workbench:
     def _holder_left(self, client_id: int) -> None:
         """The controlling tab closed: a running policy stops, a running recording is saved, marked interrupted."""
         self.policy.finish("stopped (the controlling tab closed)")
-        if self.session.recorder.active:
-            self.record.finish(interrupted=True)
+        self.record.finish_interrupted()
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -125,8 +124,7 @@ class Workbench:
         self._stopped.set()
         self.policy.finish("stopped (the workbench is shutting down)")
         self.loop.stop()
-        if self.session.recorder.active:
-            self.record.finish(interrupted=True)
+        self.record.finish_interrupted()
         self.player.close()
         self.mirror.stop()
         self.server.stop()

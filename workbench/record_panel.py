@@ -57,7 +57,21 @@ class RecordPanel:
 
     def finish(self, interrupted: bool) -> None:
         """Save the running recording; an invalid label raises before anything is closed."""
-        saved = self.session.save_recording(self.label(), interrupted=interrupted)
+        self._report(self.session.save_recording(self.label(), interrupted=interrupted))
+
+    def finish_interrupted(self) -> None:
+        """Save a running recording as interrupted; nothing to do when none runs.
+
+        Two threads can get here at once (the controlling tab closes while the workbench stops), so
+        the check and the save happen under the session's lock and exactly one of them saves it.
+        """
+        with self.session.lock:
+            if not self.session.recorder.active:
+                return
+            saved = self.session.save_recording(self.label(), interrupted=True)
+        self._report(saved)
+
+    def _report(self, saved: SavedEpisode | None) -> None:
         self._show_recording(False)
         if saved is None:
             self.status.say("Nothing recorded yet (no control step ran): nothing saved.")
