@@ -141,7 +141,8 @@ def test_policy_windows_and_masks(folder: Path, tmp_path: Path, cached: bool) ->
     assert w["action_mask"][-1].tolist() == [True, True, False]  # step 10: actions 10, 11, (12 is past the end)
     assert w["actions"][-1, :, 0].tolist() == [10, 11, 0]
     assert list(grey(w["future_static"])) == [8 * min(t + 3, 11) for t in range(6, 11)]
-    assert w["future_mask"].tolist() == [True, True, True, False, False]  # 9+3=12 is past the end
+    assert w["future_static_mask"].tolist() == [True, True, True, False, False]  # 9+3=12 is past the end
+    assert w["future_wrist_mask"].tolist() == w["future_static_mask"].tolist()  # an arm has a wrist camera
     assert np.allclose(w["progress"], [(t + 1) / 12 for t in range(6, 11)])
     assert w["progress_mask"].all()
     assert 11 <= w["goal_frame"] <= 11 and grey(w["goal"]) == 88  # 1-25 after frame 10, clamped to 11
@@ -149,7 +150,7 @@ def test_policy_windows_and_masks(folder: Path, tmp_path: Path, cached: bool) ->
     short = by_start[("ep-b", 0)]  # 4 frames, history 5
     assert short["step_mask"].tolist() == [True, True, True, True, False]
     assert short["states"][:, 0].tolist() == [0, 1, 2, 3, 3]  # padding repeats the last frame
-    assert not short["action_mask"][4].any() and not short["future_mask"][4]
+    assert not short["action_mask"][4].any() and not short["future_static_mask"][4]
     assert short["goal_frame"] == 3
 
     play = by_start[("ep-c", 0)]

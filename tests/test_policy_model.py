@@ -32,7 +32,8 @@ def make_batch(cfg=TINY, b: int = 3, seed: int = 0) -> dict:
         "actions": actions,
         "action_mask": torch.ones(b, h, k, dtype=torch.bool),
         "step_mask": torch.ones(b, h, dtype=torch.bool),
-        "future_mask": torch.ones(b, h, dtype=torch.bool),
+        "future_static_mask": torch.ones(b, h, dtype=torch.bool),
+        "future_wrist_mask": torch.ones(b, h, dtype=torch.bool),
         "progress": torch.rand(b, h, generator=g),
         "progress_mask": torch.ones(b, h, dtype=torch.bool),
         "text": torch.randn(b, 384, generator=g),
@@ -144,7 +145,8 @@ def test_loss_terms_and_masking(model: PolicyModel) -> None:
     batch["action_mask"][0, -1, 1:] = False
     batch["step_mask"][1, -1] = False
     batch["action_mask"][1, -1] = False
-    batch["future_mask"][2, 1:] = False
+    batch["future_static_mask"][2, 1:] = False
+    batch["future_wrist_mask"][1] = False
     batch["progress_mask"][0] = False
     torch.manual_seed(3)
     total, terms = policy_loss(run(model, batch, train_inputs=True), batch, TINY)
@@ -156,6 +158,7 @@ def test_loss_terms_and_masking(model: PolicyModel) -> None:
     junk = {k: v.clone() for k, v in batch.items()}
     junk["actions"][0, -1, 1:] = 5.0
     junk["future_static"][2, 1:] = 0
+    junk["future_wrist"][1] = 0
     junk["progress"][0] = 7.0
     torch.manual_seed(3)
     total_junk, _ = policy_loss(run(model, junk, train_inputs=True), junk, TINY)

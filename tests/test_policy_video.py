@@ -64,12 +64,28 @@ def test_video_stage_takes_no_action_episodes_and_its_loss_falls(videos: Path) -
     assert sorted(e.meta.embodiment for e in ds.episodes) == ["hand"] * 4 + ["video"]
     assert any(e.states is None for e in ds.episodes)
     batch = handful(task)
-    assert not batch["action_mask"].any() and batch["progress_mask"].any() and batch["future_mask"].any()
+    assert not batch["action_mask"].any() and batch["progress_mask"].any() and batch["future_static_mask"].any()
     history = fit_batch(TINY, batch, steps=60)
     first, last = history[0], history[-1]
     assert all(h[k] == 0.0 for h in history for k in ACTION_TERMS)
     assert last["total"] < first["total"] / 2
     assert last["future_static"] < 0.8 * first["future_static"] and last["progress"] < first["progress"] / 5
+
+
+def test_a_videos_black_wrist_view_is_not_learnt_from(videos: Path) -> None:
+    """An imported video's wrist channel is black: its samples keep the static frames' loss and mask
+    the wrist frames' out; a hand video has a real wrist camera and keeps both."""
+    ds = PolicyTask(videos, TINY, stage="video").dataset()
+    by_embodiment: dict[str, list[dict]] = {}
+    for i in range(len(ds)):
+        sample = ds[i]
+        by_embodiment.setdefault(ds.episodes[int(ds.index[i][0])].meta.embodiment, []).append(sample)
+    video = by_embodiment["video"]
+    assert any(s["future_static_mask"].any() for s in video)
+    assert not any(s["future_wrist_mask"].any() or s["wrist"].any() for s in video)  # black, so masked
+    for sample in by_embodiment["hand"]:
+        assert np.array_equal(sample["future_wrist_mask"], sample["future_static_mask"])
+        assert sample["wrist"].any()
 
 
 def test_video_samples_ignore_actions_and_states(demos: Path) -> None:

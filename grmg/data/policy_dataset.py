@@ -19,7 +19,9 @@ taken out: the state is a constant (a motionless arm at the origin, gripper clos
 state is what every window's first step has, so the state token carries nothing), the actions are
 zeros and ``action_mask`` is all False, which switches the action and KL terms of the loss off. An
 episode's real actions, where it has them, are not served at all. What remains to learn is what
-needs no actions: the future frames from the cameras and progress from the frame index.
+needs no actions: the future frames from the cameras and progress from the frame index. An imported
+video has no wrist camera (its wrist channel is black), so ``future_wrist_mask`` switches the wrist
+frames' loss off for it; ``future_static_mask`` keeps the static camera's.
 
 Each sample also carries its cVAE posterior noise, ``latent_noise`` (h, latent) standard normals
 drawn from NumPy's global generator, which the trainer's ``PositionDataset`` seeds from the sample's
@@ -42,7 +44,7 @@ from grmg.data.frames import EpisodeData, load_folder
 from grmg.data.goalgen_dataset import chw
 from grmg.data.selection import WITH_ACTIONS, Selection
 from grmg.episodes.channels import ACTION_DIM, CAMERAS, STATE_DIM
-from grmg.episodes.schema import ANNOTATIONS
+from grmg.episodes.schema import ANNOTATIONS, WRIST_VIEW
 
 # The video samples' state: EE at the origin, identity orientation (w, x, y, z), gripper closed, joints 0.
 STILL_STATE = np.zeros(STATE_DIM, dtype=np.float32)
@@ -130,6 +132,7 @@ class PolicyDataset(Dataset):
             action_mask = np.zeros((h, k), dtype=bool)
             actions = np.zeros((h, k, ACTION_DIM), dtype=np.float32)
             states = np.tile(STILL_STATE, (h, 1))
+        future_mask = step_mask & (steps + f < n)
         lo, hi = cfg.goal_range
         goal_at = min(last + int(np.random.default_rng([cfg.seed, i]).integers(lo, hi + 1)), n - 1)
         sample.update(
@@ -139,7 +142,8 @@ class PolicyDataset(Dataset):
             step_mask=step_mask,
             progress=((np.minimum(steps, n - 1) + 1) / n).astype(np.float32),
             progress_mask=step_mask & (ep.meta.source != "play"),
-            future_mask=step_mask & (steps + f < n),
+            future_static_mask=future_mask,
+            future_wrist_mask=future_mask & (ep.meta.embodiment in WRIST_VIEW),
             goal=chw(ep.frames.get("static", np.array([goal_at]))[0]),
             latent_noise=np.random.standard_normal((h, cfg.latent)).astype(np.float32),
             instruction=ep.meta.instruction,

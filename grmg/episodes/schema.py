@@ -22,6 +22,8 @@ METADATA_NAME = "episode"
 
 ANNOTATIONS = ("full", "no_text", "no_action")
 EMBODIMENTS = ("arm", "hand", "video")
+# Embodiments whose /camera/wrist is a real camera; a video's holds black frames (grmg.episodes.video).
+WRIST_VIEW = ("arm", "hand")
 SOURCES = ("teleop", "expert", "play", "import")
 
 _ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")

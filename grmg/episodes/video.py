@@ -4,10 +4,11 @@ Such episodes stand in for the human videos GR-MG's goal generator learns from: 
 instruction, no robot state, no actions (embodiment ``video``, source ``import``). Every frame is
 centre-cropped to a square and resized to ``image_size`` so it looks like our cameras. The episode
 format asks for both cameras on every step; a video has no wrist view, so ``/camera/wrist`` holds a
-black frame of the same size: unmistakable in a viewer, a few hundred bytes a frame, and never used
-in training (the goal generator reads only the static camera, and the policy never sees episodes
-without actions). Frames go through ``EpisodeWriter``, so an import killed half-way leaves a partial
-that the next open of the folder recovers, and a failed import is discarded, never published.
+black frame of the same size: unmistakable in a viewer, a few hundred bytes a frame, and never learnt
+from (the goal generator reads only the static camera, and the policy's video stage masks a video's
+wrist frames out of its loss, ``WRIST_VIEW`` in the schema). Frames go through ``EpisodeWriter``,
+so an import killed half-way leaves a partial that the next open of the folder recovers, and a
+failed import is discarded, never published.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 + 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config.
 
 Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk and,
-through its first entry, the KL; ``future_mask`` for the frames, ``progress_mask`` for progress), so
-padding past an episode's end never teaches anything and a batch's loss does not depend on how much
-of it is padding. A term whose mask is empty in a batch contributes zero: the video stage's samples
+through its first entry, the KL; ``future_static_mask`` and ``future_wrist_mask`` for each camera's
+frames, the wrist's off for an imported video, whose wrist channel is black; ``progress_mask`` for
+progress), so padding past an episode's end never teaches anything and a batch's loss does not
+depend on how much of it is padding. A term whose mask is empty in a batch contributes zero: the video stage's samples
 (no actions) switch the three action terms off that way.
 
 Under DDP each rank holds part of the global batch and DDP averages the ranks' gradients, so a
@@ -53,7 +54,7 @@ def masked_terms(
     }
     for cam in ("static", "wrist"):
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)
-        masked[f"future_{cam}"] = ((out.future[cam] - target).square().mean((-1, -2)), batch["future_mask"])
+        masked[f"future_{cam}"] = ((out.future[cam] - target).square().mean((-1, -2)), batch[f"future_{cam}_mask"])
     return masked
 
 
