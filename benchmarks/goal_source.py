@@ -49,14 +49,14 @@ def main() -> int:
     start = time.perf_counter()
     results = evaluate_agents(agents, tasks, range(10_000, 10_000 + args.seeds), args.variant, args.max_steps)
     wall = time.perf_counter() - start
-    rows = []
-    for agent, per_task in results.items():
-        rates = [sum(v) / len(v) if v else float("nan") for v in per_task.values()]
-        rows.append([agent, *(f"{100 * r:.0f}%" for r in rates), f"**{100 * sum(rates) / len(rates):.0f}%**"])
+    # A row per task (tables stay readable for all 20), a column per agent, the mean over tasks last.
+    rates = {a: [sum(v) / len(v) if v else float("nan") for v in per_task.values()] for a, per_task in results.items()}
+    rows = [[task, *(f"{100 * rates[a][i]:.0f}%" for a in results)] for i, task in enumerate(tasks)]
+    rows.append(["**mean**", *(f"**{100 * sum(r) / len(r):.0f}%**" for r in rates.values())])
     _, goalgen = factory.models()
     title = f"Oracle vs generated goal images, variant {args.variant}"
     title += f" (guidance text {goalgen.config.text_guidance}, image {goalgen.config.image_guidance})"
-    md = markdown_table(title, ["goals", *tasks, "mean"], rows)
+    md = markdown_table(title, ["task", *results], rows)
     md += f"\n{args.seeds} initial states per task, at most {args.max_steps} steps, {wall / 60:.1f} min.\n"
     save(args.out, md, {"settings": settings(args), "results": results, "wall_s": wall})
     return 0
