@@ -5,8 +5,8 @@ Every term is a mean over the entries its mask keeps (the dataset's ``action_mas
 through its first entry, the KL; ``future_static_mask`` and ``future_wrist_mask`` for each camera's
 frames, the wrist's off for an imported video, whose wrist channel is black; ``progress_mask`` for
 progress), so padding past an episode's end never teaches anything and a batch's loss does not
-depend on how much of it is padding. A term whose mask is empty in a batch contributes zero: the video stage's samples
-(no actions) switch the three action terms off that way.
+depend on how much of it is padding. A term whose mask is empty in a batch contributes zero: the
+video stage's samples (no actions) switch the three action terms off that way.
 
 Under DDP each rank holds part of the global batch and DDP averages the ranks' gradients, so a
 per-rank mean would weight a rank's entries by 1 / (its own count). ``count_mean`` (the trainer's
