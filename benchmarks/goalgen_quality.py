@@ -27,9 +27,9 @@ import numpy as np
 import torch
 from report import RESULTS, add_out_option, markdown_table, save
 
+from grmg.checkpoint import load_checkpoint
 from grmg.goalgen import GoalGenerator
 from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
-from grmg.train.checkpoint import load_checkpoint
 
 SAMPLER, STEPS = "ddim", 10  # the same sampler for every run, whatever each saved
 SWEEP = ((7.5, 2.5), (3.0, 1.5), (1.5, 1.2), (1.0, 1.0))  # (text, image) guidance

@@ -26,8 +26,8 @@ from report import add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.datagen import GenerateConfig, generate
 from grmg.policy import Policy, get_config
+from grmg.policy.train_task import TRAIN_DEFAULTS, PolicyTask
 from grmg.train import TrainConfig, Trainer
-from grmg.train.policy_task import TRAIN_DEFAULTS, PolicyTask
 
 # (batch size, steps) measured per configuration; gpu is cut down so that it fits a CPU run.
 RUNS = {"tiny": (8, 20), "cpu": (32, 8), "gpu": (4, 4)}

@@ -31,11 +31,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import torch
 from report import markdown_table, save
 
+from grmg.checkpoint import load_checkpoint
 from grmg.data import PolicyDataset, Selection, default_cache_dir
 from grmg.policy import PolicyModel, get_config
 from grmg.policy.losses import masked_terms, training_forward
-from grmg.train import TrainConfig, Trainer, load_checkpoint
-from grmg.train.policy_task import PolicyTask, data_config
+from grmg.policy.train_task import PolicyTask, data_config
+from grmg.train import TrainConfig, Trainer
 
 TASKS = "open_drawer,close_drawer,slide_door_left,slide_door_right,turn_on_light,turn_off_light"
 IMAGE_SIZE = 32

@@ -24,8 +24,8 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from grmg.checkpoint import export_checkpoint, load_checkpoint, resolve_checkpoint
 from grmg.pretrained import ROOT
-from grmg.train.checkpoint import export_checkpoint, load_checkpoint, resolve_checkpoint
 
 GOAL_SAMPLES = 96
 

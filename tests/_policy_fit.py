@@ -7,7 +7,7 @@ import torch
 
 from grmg.policy import PolicyConfig, PolicyModel
 from grmg.policy.losses import policy_loss, training_forward
-from grmg.train.policy_task import PolicyTask
+from grmg.policy.train_task import PolicyTask
 
 
 def handful(task: PolicyTask, count: int = 6) -> dict:

@@ -16,8 +16,8 @@ from grmg.datagen import GenerateConfig, generate
 from grmg.goalgen import get_config as goalgen_config
 from grmg.goalgen.train_task import GoalGenTask
 from grmg.policy import get_config as policy_config
+from grmg.policy.train_task import PolicyTask
 from grmg.train import TrainConfig, Trainer
-from grmg.train.policy_task import PolicyTask
 
 TASKS = ("open_drawer", "close_drawer")
 IMAGE_SIZE = 32  # recorded and rendered; the tiny models resize to 16

@@ -46,7 +46,7 @@ class KilledMidStep(ToyRegression):
 def policy_run(data: Path, steps: int) -> tuple[TrainTask, TrainConfig]:
     """The tiny policy's pretrain stage with the loop settings the DDP test compares."""
     from grmg.policy import get_config
-    from grmg.train.policy_task import PolicyTask
+    from grmg.policy.train_task import PolicyTask
 
     return PolicyTask(data, get_config("tiny")), toy_config(steps=steps, lr=1e-3, ckpt_every=steps)
 

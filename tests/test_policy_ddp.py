@@ -24,8 +24,9 @@ import torch
 from _train_worker import policy_run
 from safetensors.torch import load_file
 
+from grmg.checkpoint import load_checkpoint
 from grmg.datagen import GenerateConfig, generate
-from grmg.train import Trainer, load_checkpoint
+from grmg.train import Trainer
 
 ROOT = Path(__file__).parents[1]
 WORKER = Path(__file__).parent / "_train_worker.py"

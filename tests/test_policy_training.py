@@ -13,14 +13,14 @@ import torch
 from _policy_fit import fit_batch, handful
 from torch.utils.data import Subset
 
+from grmg.checkpoint import load_checkpoint, save_model_checkpoint
 from grmg.cli import main as cli_main
 from grmg.data import PolicyDataset
 from grmg.datagen import GenerateConfig, generate
 from grmg.policy import Policy, get_config
 from grmg.policy.state import to_env_actions
+from grmg.policy.train_task import PolicyTask, data_config
 from grmg.text import get_text_encoder
-from grmg.train import load_checkpoint, save_model_checkpoint
-from grmg.train.policy_task import PolicyTask, data_config
 
 TINY = get_config("tiny")
 TASKS = ("open_drawer", "close_drawer", "turn_on_light")

@@ -12,13 +12,13 @@ import pytest
 import torch
 from _policy_fit import fit_batch, handful
 
+from grmg.checkpoint import load_checkpoint
 from grmg.cli import main as cli_main
 from grmg.datagen import GenerateConfig, generate
 from grmg.episodes.video import import_video
 from grmg.policy import PolicyModel, get_config
 from grmg.policy.losses import policy_loss, training_forward
-from grmg.train import load_checkpoint
-from grmg.train.policy_task import PolicyTask
+from grmg.policy.train_task import PolicyTask
 
 TINY = get_config("tiny")
 TASKS = ("open_drawer", "turn_on_light")

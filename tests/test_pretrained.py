@@ -14,12 +14,12 @@ import pytest
 import torch
 from _tiny_agent import rrd_rows
 
+from grmg.checkpoint import export_checkpoint, load_checkpoint
 from grmg.cli import main
 from grmg.goalgen import GoalGenerator
 from grmg.policy import Policy
 from grmg.pretrained import ROOT, pretrained_dir, resolve
 from grmg.sim.env import EnvConfig, TabletopEnv
-from grmg.train.checkpoint import export_checkpoint, load_checkpoint
 from grmg.viz.sinks import verify_rrd
 
 SHIPPED_MB = 30  # "a few tens of MB at most" (issue 8)

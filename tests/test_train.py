@@ -16,8 +16,8 @@ from _train_worker import toy_config
 from safetensors.torch import load_file
 from torch import nn
 
-from grmg.train import EMA, TrainConfig, Trainer, load_checkpoint, save_model_checkpoint
-from grmg.train.checkpoint import latest_checkpoint, step_dir
+from grmg.checkpoint import latest_checkpoint, load_checkpoint, save_model_checkpoint, step_dir
+from grmg.train import EMA, TrainConfig, Trainer
 from grmg.train.launch import main as launch_main
 from grmg.train.sampler import DataOrder, PositionDataset, StepBatchSampler
 from grmg.train.schedule import lr_multiplier, make_scheduler

@@ -1,4 +1,4 @@
-"""`grmg train policy`: the GR-MG policy on the shared training loop (grmg/train/policy_task.py)."""
+"""`grmg train policy`: the GR-MG policy on the shared training loop (grmg/policy/train_task.py)."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.commands.fit import fit_or_exit
     from grmg.data import default_cache_dir
     from grmg.policy.config import get_config
-    from grmg.train.policy_task import TRAIN_DEFAULTS, PolicyTask
+    from grmg.policy.train_task import TRAIN_DEFAULTS, PolicyTask
 
     try:
         model = get_config(args.config).with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from grmg.checkpoint import load_model_checkpoint
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.model import GoalDiffusion, sample_goals, to_uint8, to_unit
 from grmg.images import resize_square
 from grmg.progress import bin_of_progress, progress_prompt
 from grmg.text import get_text_encoder
-from grmg.train.checkpoint import load_checkpoint
 
 TASK_NAME = "goalgen"  # the checkpoint's "task" field
 INFERENCE_FIELDS = frozenset({"sampler", "sample_steps", "text_guidance", "image_guidance"})
@@ -37,9 +37,7 @@ class GoalGenerator:
         unknown = sorted(set(sampling) - INFERENCE_FIELDS)
         if unknown:
             raise ValueError(f"only {sorted(INFERENCE_FIELDS)} can be overridden at load time; got {unknown}")
-        config, state = load_checkpoint(path)
-        if config.get("task") != TASK_NAME:
-            raise ValueError(f"{path}: a {config.get('task')!r} checkpoint, not a goal generator ({TASK_NAME!r})")
+        config, state = load_model_checkpoint(path, TASK_NAME, "a goal generator")
         model = GoalDiffusion(replace(GoalGenConfig.from_json(config["model"]), **sampling))
         model.load_state_dict(state)
         return cls(model, device)

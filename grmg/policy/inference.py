@@ -15,14 +15,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from grmg.checkpoint import load_model_checkpoint
 from grmg.images import resize_square
 from grmg.policy.config import PolicyConfig
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.model import PolicyModel
 from grmg.policy.state import RAW_STATE_DIM, to_env_actions
-from grmg.train.checkpoint import load_checkpoint
 
 TASK_NAME = "policy"  # the checkpoint's "task" field
+KIND = "a policy one"  # how a refusal names what was expected
 
 
 def _frames(name: str, frames: np.ndarray, size: int, single: bool = False) -> torch.Tensor:
@@ -55,7 +56,7 @@ class Policy:
         text_encoder: SentenceEncoder | None = None,
         source: str = "policy checkpoint",
     ) -> Policy:
-        """A policy from a checkpoint's "model" config and weights (e.g. ``grmg.train.load_checkpoint``'s)."""
+        """A policy from a checkpoint's "model" config and weights (e.g. ``grmg.checkpoint.load_checkpoint``'s)."""
         model = PolicyModel(PolicyConfig.from_json(model_config, source=source))
         try:
             model.load_state_dict(state_dict)
@@ -68,9 +69,7 @@ class Policy:
         """A checkpoint folder, or a run folder (its newest checkpoint), exactly as
         ``GoalGenerator.from_checkpoint`` reads one: the EMA weights, never pickle. A checkpoint of
         another model (a goal generator's) is refused with its path and task."""
-        saved, weights = load_checkpoint(path)
-        if saved.get("task") != TASK_NAME or not isinstance(saved.get("model"), dict):
-            raise ValueError(f"{path}: a {saved.get('task')!r} checkpoint, not a policy one ({TASK_NAME!r})")
+        saved, weights = load_model_checkpoint(path, TASK_NAME, KIND)
         return cls.from_state(saved["model"], weights, device, text_encoder, source=str(path))
 
     def _text_input(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:

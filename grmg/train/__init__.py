@@ -2,8 +2,8 @@
 
 A model plugs in as a `TrainTask` (model config, model, dataset, loss, optional sample hook) and is
 trained by `Trainer(task, TrainConfig(...), run_dir).fit(resume=...)`; inference code reads the result
-with `load_checkpoint(run_dir_or_checkpoint)`. See grmg/train/trainer.py for the loop and
-grmg/train/checkpoint.py for the folder format.
+with `grmg.checkpoint.load_checkpoint(run_dir_or_checkpoint)`. See grmg/train/trainer.py for the
+loop and grmg/checkpoint.py for the folder format, which sits below this package.
 
 The names below load on first use (PEP 562), so that importing a torch-free submodule such as
 `grmg.train.flags` (the CLI does, to build its parser) does not import torch.
@@ -17,10 +17,7 @@ _EXPORTS = {
     "TrainResult": "grmg.train.trainer",
     "TrainTask": "grmg.train.task",
     "Trainer": "grmg.train.trainer",
-    "latest_checkpoint": "grmg.train.checkpoint",
-    "load_checkpoint": "grmg.train.checkpoint",
     "move_to": "grmg.train.task",
-    "save_model_checkpoint": "grmg.train.checkpoint",
 }
 
 __getattr__ = lazy_exports("grmg.train", _EXPORTS)
@@ -32,8 +29,5 @@ __all__ = [
     "TrainResult",
     "TrainTask",
     "Trainer",
-    "latest_checkpoint",
-    "load_checkpoint",
     "move_to",
-    "save_model_checkpoint",
 ]

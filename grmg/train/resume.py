@@ -1,6 +1,6 @@
 """Training checkpoints: everything a resumed run needs to continue where the last one stopped.
 
-A training checkpoint is an inference checkpoint (grmg/train/checkpoint.py) plus `train_state/`:
+A training checkpoint is an inference checkpoint (grmg/checkpoint.py) plus `train_state/`:
 
     model_raw.safetensors          the optimised weights (model.safetensors holds their EMA)
     state.json, state.safetensors  step, optimizer and scheduler state dicts, EMA counters, data
@@ -21,18 +21,19 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from grmg.train.checkpoint import (
+from grmg.checkpoint import (
     MODEL_FILE,
     RAW_MODEL_FILE,
     TRAIN_STATE,
     checkpoint_config,
+    cpu_copy,
     read_config,
     step_dir,
     write_checkpoint,
 )
 from grmg.train.config import TrainConfig
 from grmg.train.ema import EMA
-from grmg.train.tree import cpu_copy, load_tree, save_tree
+from grmg.train.tree import load_tree, save_tree
 
 
 @dataclass

@@ -22,7 +22,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from grmg.train.checkpoint import latest_checkpoint, list_checkpoints, prune
+from grmg.checkpoint import latest_checkpoint, list_checkpoints, prune
 from grmg.train.config import TrainConfig
 from grmg.train.distributed import DistInfo, all_reduce_mean, barrier, init_distributed, shutdown
 from grmg.train.ema import EMA

@@ -16,13 +16,10 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from grmg.checkpoint import cpu_copy
+
 _TAGS = ("__tensor__", "__tuple__", "__items__")
 _SCALARS = (str, int, float, bool, type(None))
-
-
-def cpu_copy(t: torch.Tensor) -> torch.Tensor:
-    """A contiguous CPU tensor owning its storage (safetensors refuses tensors that share one)."""
-    return t.detach().to("cpu", copy=True).contiguous()
 
 
 def flatten(obj: Any, tensors: dict[str, torch.Tensor], path: str = "") -> Any:

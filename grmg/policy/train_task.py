@@ -27,15 +27,15 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
+from grmg.checkpoint import load_model_checkpoint
 from grmg.data import PolicyDataConfig, PolicyDataset, Selection
 from grmg.data.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
-from grmg.policy.inference import TASK_NAME
+from grmg.policy.inference import KIND, TASK_NAME
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.model import PolicyModel
-from grmg.train.checkpoint import load_checkpoint
 from grmg.train.config import TrainConfig
 from grmg.train.distributed import mean_over_ranks
 from grmg.train.task import TrainTask
@@ -85,9 +85,7 @@ class PolicyTask(TrainTask):
     def build_model(self) -> nn.Module:
         model = PolicyModel(self.config)
         if self.init is not None:
-            saved, weights = load_checkpoint(self.init)
-            if saved.get("task") != self.name:
-                raise ValueError(f"--init {self.init}: a {saved.get('task')!r} checkpoint, not a policy one")
+            _, weights = load_model_checkpoint(self.init, self.name, KIND, source=f"--init {self.init}")
             try:
                 model.load_state_dict(weights)
             except RuntimeError as e:

@@ -10,6 +10,9 @@ A training run keeps them as `<run>/checkpoints/step_00000500/`. A folder is fir
 `.tmp-<name>-<pid>`, every file and directory fsynced, then renamed into place, so a crash at any
 moment leaves either the complete new folder or none (the stale `.tmp-*` is ignored and cleaned);
 older checkpoints are pruned only after the new one is in place.
+
+This module sits below the models, the training loop and inference alike: each model's loader
+reads a folder with `load_model_checkpoint`, which also refuses a checkpoint of another model.
 """
 
 from __future__ import annotations
@@ -27,8 +30,6 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from grmg.train.tree import cpu_copy
-
 FORMAT = "grmg-checkpoint"
 VERSION = 1
 CHECKPOINTS = "checkpoints"
@@ -37,6 +38,11 @@ CONFIG_FILE = "config.json"
 TRAIN_STATE = "train_state"
 RAW_MODEL_FILE = "model_raw.safetensors"
 _STEP_DIR = re.compile(r"^step_(\d+)$")
+
+
+def cpu_copy(t: torch.Tensor) -> torch.Tensor:
+    """A contiguous CPU tensor owning its storage (safetensors refuses tensors that share one)."""
+    return t.detach().to("cpu", copy=True).contiguous()
 
 
 def step_dir(run_dir: Path, step: int) -> Path:
@@ -194,6 +200,18 @@ def load_checkpoint(
         why = "only training checkpoints hold raw weights" if raw else "missing"
         raise FileNotFoundError(f"{weights}: not in this checkpoint ({why})")
     return config, load_file(str(weights), device=str(device))
+
+
+def load_model_checkpoint(
+    path: str | Path, task: str, what: str, device: str | torch.device = "cpu", source: str | None = None
+) -> tuple[dict, dict[str, torch.Tensor]]:
+    """`load_checkpoint` for one model: a checkpoint whose "task" is not `task` (or that has no "model"
+    config) is refused as ``"<source>: a 'goalgen' checkpoint, not <what> ('policy')"``; `source`
+    names the input in that message (the path by default)."""
+    config, weights = load_checkpoint(path, device)
+    if config.get("task") != task or not isinstance(config.get("model"), dict):
+        raise ValueError(f"{source or path}: a {config.get('task')!r} checkpoint, not {what} ({task!r})")
+    return config, weights
 
 
 def prune(run_dir: str | Path, keep: int) -> None:
