@@ -32,12 +32,12 @@ import numpy as np
 import torch
 from report import RESULTS, add_out_option, parse_args, save
 
+from grmg.agents.grmg_agent import GRMGAgent, GRMGSettings
+from grmg.evaluation.chains import evaluate
 from grmg.goalgen import GoalDiffusion, GoalGenerator
 from grmg.goalgen import get_config as goalgen_config
 from grmg.policy import Policy, PolicyModel
 from grmg.policy import get_config as policy_config
-from grmg.rollout.agent import GRMGAgent, GRMGSettings
-from grmg.rollout.chains import evaluate
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import run_subtask

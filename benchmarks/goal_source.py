@@ -21,7 +21,7 @@ import torch
 from policy_learning import DEFAULT_TASKS, PolicyAgent, evaluate_agents
 from report import RESULTS, add_out_option, markdown_table, save, settings
 
-from grmg.rollout.factory import GRMGAgentFactory
+from grmg.agents.factory import GRMGAgentFactory
 
 
 def main() -> int:

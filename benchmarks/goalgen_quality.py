@@ -3,7 +3,7 @@
     MUJOCO_GL=egl python benchmarks/goalgen_quality.py --data DATA --runs NAME=RUN [NAME=RUN ...] \
         [--samples 96] [--sweep-samples 24] [--out benchmarks/results/goalgen_cpu_quality]
 
-Every run is scored with `grmg.rollout.goal_eval` (the code behind `grmg eval --goal-images`) on the
+Every run is scored with `grmg.evaluation.goal_eval` (the code behind `grmg eval --goal-images`) on the
 same frames of DATA's held-out episodes, next to the trivial generator that returns the current
 frame. Mean PSNR flatters copying (frames where nothing moved score near-infinite dB), so the table
 also gives the MSE and SSIM, and the share of frames where a run beats the copy on MSE. A guidance
@@ -28,8 +28,8 @@ import torch
 from report import RESULTS, add_out_option, markdown_table, save
 
 from grmg.checkpoint import load_checkpoint
+from grmg.evaluation.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
 from grmg.goalgen import GoalGenerator
-from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
 
 SAMPLER, STEPS = "ddim", 10  # the same sampler for every run, whatever each saved
 SWEEP = ((7.5, 2.5), (3.0, 1.5), (1.5, 1.2), (1.0, 1.0))  # (text, image) guidance

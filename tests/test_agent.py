@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from _tiny_agent import IMAGE_SIZE, TinyModels, train_tiny
 
+from grmg.agents.ensemble import TemporalEnsemble
+from grmg.agents.factory import GRMGAgentFactory
+from grmg.agents.grmg_agent import GRMGAgent, GRMGSettings, generation_seed, regeneration_interval
+from grmg.agents.instructions import load_instructions
+from grmg.evaluation.chains import evaluate
 from grmg.goalgen import GoalGenerator
 from grmg.policy import Policy
 from grmg.progress import bin_of_progress, progress_prompt
-from grmg.rollout.agent import GRMGAgent, GRMGSettings, generation_seed, regeneration_interval
-from grmg.rollout.chains import evaluate
-from grmg.rollout.ensemble import TemporalEnsemble
-from grmg.rollout.factory import GRMGAgentFactory
-from grmg.rollout.instructions import load_instructions
 from grmg.sim.env import EnvConfig
 from grmg.sim.runner import reset_for, run_subtask
 from grmg.sim.tasks import TASKS, get_task

@@ -6,8 +6,9 @@ import sys
 
 import numpy as np
 
-from grmg.rollout.agents import RandomAgent
-from grmg.rollout.chains import ChainResult, evaluate, summarise
+from grmg.agents.baselines import RandomAgent
+from grmg.evaluation.chain import ChainResult
+from grmg.evaluation.chains import evaluate, summarise
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import SubtaskResult
 from grmg.sim.tasks import TASKS

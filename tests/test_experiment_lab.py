@@ -16,8 +16,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "exp
 import lab
 import tables
 
-from grmg.rollout.agents import RandomAgent
-from grmg.rollout.chains import evaluate
+from grmg.agents.baselines import RandomAgent
+from grmg.evaluation.chains import evaluate
 from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
 

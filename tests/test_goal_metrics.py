@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from grmg.rollout.goal_metrics import mse, psnr, score, ssim
+from grmg.evaluation.goal_metrics import mse, psnr, score, ssim
 
 
 def flat(value: int, size: int = 32) -> np.ndarray:

@@ -19,7 +19,7 @@ from _tiny_agent import IMAGE_SIZE, TinyModels, rrd_entities, rrd_rows, train_ti
 
 from grmg.cli import main
 from grmg.episodes import read_episode
-from grmg.rollout.chains import evaluate
+from grmg.evaluation.chains import evaluate
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.tasks import TASKS
 from grmg.viz.sinks import serve_local, verify_rrd

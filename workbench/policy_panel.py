@@ -1,6 +1,6 @@
 """Run policy: the GR-MG agent drives the live scene, and the operator can take the arm back.
 
-Pick the two checkpoints and an instruction, press **Run policy**: the agent (grmg.rollout) becomes
+Pick the two checkpoints and an instruction, press **Run policy**: the agent (grmg.agents) becomes
 the session's autopilot, acting once per control step on the rendered cameras, so the 3D view shows
 it work; the panel shows its latest generated goal image and predicted progress. It stops on the
 task's success (when the instruction is one of a task's phrasings), after Max steps, or on **Stop**.
@@ -62,7 +62,7 @@ class PolicyPanel:
 
     # ------------------------------------------------------------------ operator commands
     def _load(self):
-        from grmg.rollout.factory import GRMGAgentFactory
+        from grmg.agents.factory import GRMGAgentFactory
 
         policy, goalgen = self.policy_path.value.strip(), self.goalgen_path.value.strip() or None
         if not policy:

@@ -53,8 +53,8 @@ def add_agent_options(p: argparse.ArgumentParser, goalgen_options: bool = True) 
 
 def agent_factory(args: argparse.Namespace, command: str):
     """The ``GRMGAgentFactory`` the options describe, its models loaded (so bad checkpoints fail now)."""
-    from grmg.rollout.agent import GRMGSettings
-    from grmg.rollout.factory import GRMGAgentFactory
+    from grmg.agents.factory import GRMGAgentFactory
+    from grmg.agents.grmg_agent import GRMGSettings
 
     policy, goalgen = args.policy, args.goalgen
     if not policy:

@@ -15,7 +15,7 @@ def _make_agent_factory(args: argparse.Namespace):
 
         return ExpertAgent
     if args.agent == "random":
-        from grmg.rollout.agents import RandomAgent
+        from grmg.agents.baselines import RandomAgent
 
         return RandomAgent
     if args.agent == "grmg":
@@ -26,8 +26,8 @@ def _make_agent_factory(args: argparse.Namespace):
 def _cmd_eval(args: argparse.Namespace) -> int:
     if args.goal_images:
         return _cmd_goal_images(args)
-    from grmg.rollout.chains import evaluate
-    from grmg.rollout.instructions import load_instructions
+    from grmg.agents.instructions import load_instructions
+    from grmg.evaluation.chains import evaluate
     from grmg.sim.env import EnvConfig
     from grmg.sim.variants import get_variant
 
@@ -82,8 +82,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_goal_images(args: argparse.Namespace) -> int:
     if not args.goalgen or not args.data:
         raise SystemExit("grmg eval --goal-images needs --goalgen CKPT and --data DIR")
+    from grmg.evaluation.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
     from grmg.goalgen import GoalGenerator
-    from grmg.rollout.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
 
     try:
         generator = GoalGenerator.from_checkpoint(args.goalgen, **sampling_overrides(args))

@@ -4,7 +4,7 @@
 (variants A-C); ``grmg/pretrained/default/MODEL_CARD.md`` says how they were trained and how well
 they do. They are ordinary checkpoint folders (config.json + model.safetensors, weights stored as
 float16 to halve the download, loaded into float32 models), so everything that takes a checkpoint
-path also takes them. The name is resolved where the agent is built (grmg.rollout.factory), which
+path also takes them. The name is resolved where the agent is built (grmg.agents.factory), which
 is what `grmg rollout`, `grmg eval --agent grmg` and the workbench's Run policy panel all use; a
 local folder that happens to be called ``default`` is reached as ``./default``.
 """

@@ -1,33 +1,19 @@
-"""CALVIN-style evaluation: chains of 5 feasible tasks, each given only after the previous one
-succeeded; report the success rate of 1..5 tasks in a row and the average length."""
+"""CALVIN-style evaluation: many chains (grmg.evaluation.chain), in this process or in workers;
+report the success rate of 1..5 tasks in a row and the average length."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Protocol
 
 import numpy as np
 from tqdm import tqdm
 
-from grmg.sim.env import EnvConfig, Observation, TabletopEnv
-from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent, SubtaskResult, run_subtask
-from grmg.sim.tasks import Task, facts_from_world, sample_chain
-
-CHAIN_LENGTH = 5
-
-
-@dataclass
-class ChainResult:
-    seed: int
-    tasks: list[str]
-    subtasks: list[SubtaskResult]
-
-    @property
-    def completed(self) -> int:
-        """Tasks done in a row before the first failure."""
-        return next((i for i, r in enumerate(self.subtasks) if not r.success), len(self.subtasks))
+from grmg.evaluation.chain import CHAIN_LENGTH, ChainObserver, ChainResult, run_chain
+from grmg.evaluation.parallel import run_chains_in_workers
+from grmg.sim.env import EnvConfig, TabletopEnv
+from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent
 
 
 @dataclass
@@ -80,52 +66,6 @@ def summarise(results: list[ChainResult]) -> tuple[list[float], float, dict[str,
     return rates, float(lengths.mean()) if len(results) else 0.0, per_task
 
 
-class ChainObserver(Protocol):
-    """Sees a chain as it runs (the Rerun recorder of ``grmg eval --rerun`` is one). One observer may
-    see many chains, one after another, in whichever process runs them."""
-
-    def start_chain(self, seed: int, tasks: list[Task], env: TabletopEnv) -> None: ...
-
-    def start_subtask(self, index: int, task: Task, instruction: str, agent: Agent) -> None: ...
-
-    def on_step(self, obs: Observation, action: np.ndarray) -> None: ...
-
-    def end_subtask(self, result: SubtaskResult) -> None: ...
-
-    def end_chain(self, result: ChainResult) -> None: ...
-
-
-def run_chain(
-    env: TabletopEnv,
-    agent: Agent,
-    seed: int,
-    instructions: dict[str, str] | None = None,
-    max_steps: int = DEFAULT_MAX_STEPS,
-    observer: ChainObserver | None = None,
-) -> ChainResult:
-    """Reset from ``seed``, sample a feasible chain from the reached state, run until a failure.
-    ``instructions`` maps task names to the phrasing given to the agent (default: the first one)."""
-    env.reset(seed)
-    chain = sample_chain(facts_from_world(env.world_state()), np.random.default_rng(seed), CHAIN_LENGTH)
-    if observer is not None:
-        observer.start_chain(seed, chain, env)
-    results = []
-    for index, task in enumerate(chain):
-        instruction = (instructions or {}).get(task.name, task.instructions[0])
-        if observer is not None:
-            observer.start_subtask(index, task, instruction, agent)
-        on_step = observer.on_step if observer is not None else None
-        results.append(run_subtask(env, agent, task, instruction, max_steps, on_step=on_step))
-        if observer is not None:
-            observer.end_subtask(results[-1])
-        if not results[-1].success:
-            break
-    result = ChainResult(seed, [t.name for t in chain], results)
-    if observer is not None:
-        observer.end_chain(result)
-    return result
-
-
 def agent_name(make_agent: Callable[[int], Agent]) -> str:
     """An agent class's or factory's ``name`` (the report's), without building an agent."""
     return str(getattr(make_agent, "name", getattr(make_agent, "__name__", "agent")))
@@ -161,8 +101,6 @@ def evaluate(
         env = TabletopEnv(config)
         done = (run_chain(env, make_agent(s), s, instructions, max_steps, observer) for s in seeds)
     else:
-        from grmg.rollout.parallel import run_chains_in_workers
-
         done = run_chains_in_workers(make_agent, config, seeds, instructions, max_steps, observer, workers)
     for result in done:
         results.append(result)

@@ -1,5 +1,5 @@
-"""Agents for the evaluation harness that are not the expert: the random floor (learned agents
-join here). The interface itself is :class:`grmg.sim.runner.Agent`."""
+"""The random floor of the benchmark; the other baseline, the scripted expert, is in grmg.sim.expert
+(data generation drives it too). The interface itself is :class:`grmg.sim.runner.Agent`."""
 
 from __future__ import annotations
 

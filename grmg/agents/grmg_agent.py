@@ -13,7 +13,7 @@ sentence, a no-text policy ignores the instruction, and a policy without a goal 
 skip goal generation altogether (no diffusion is paid for an input that is never read).
 
 The models are passed in (this module needs neither torch nor the model packages at run time);
-:mod:`grmg.rollout.factory` loads them from checkpoints.
+:mod:`grmg.agents.factory` loads them from checkpoints.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from grmg.agents.ensemble import TemporalEnsemble
 from grmg.images import resize_square
-from grmg.rollout.ensemble import TemporalEnsemble
 from grmg.sim.env import Observation, TabletopEnv
 from grmg.sim.tasks import Task
 

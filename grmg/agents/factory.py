@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
-from grmg.rollout.agent import GRMGAgent, GRMGSettings, regeneration_interval
+from grmg.agents.grmg_agent import GRMGAgent, GRMGSettings, regeneration_interval
 
 
 @dataclass
@@ -26,7 +26,7 @@ class GRMGAgentFactory:
     torch_threads: int | None = 1  # per process; None leaves torch's default
     sampling: dict = field(default_factory=dict)  # goal generator sampler overrides (sampler, sample_steps, ...)
     name: ClassVar[str] = "grmg"
-    # What worker processes import before forking (grmg.rollout.parallel): the heavy part of loading.
+    # What worker processes import before forking (grmg.evaluation.parallel): the heavy part of loading.
     preload_modules: ClassVar[tuple[str, ...]] = ("torch", "grmg.goalgen.generator", "grmg.policy", "grmg.text")
     _models: tuple[Any, Any] | None = field(default=None, init=False, repr=False, compare=False)
 

@@ -15,9 +15,9 @@ import numpy as np
 from tqdm import tqdm
 
 from grmg.data import GoalGenDataConfig, GoalGenDataset, Selection
+from grmg.evaluation.goal_metrics import GoalImageScores, score
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import GoalGenerator
-from grmg.rollout.goal_metrics import GoalImageScores, score
 
 
 class CopyCurrentFrame:

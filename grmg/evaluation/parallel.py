@@ -14,7 +14,7 @@ import multiprocessing
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from grmg.rollout.chains import ChainObserver, ChainResult, run_chain
+from grmg.evaluation.chain import ChainObserver, ChainResult, run_chain
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.runner import Agent
 

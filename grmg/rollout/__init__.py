@@ -1,1 +1,0 @@
-"""Closed-loop agents and CALVIN-style chain evaluation."""
