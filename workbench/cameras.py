@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from grmg.sim.env import CAMERAS
+from grmg.sim.cameras import CAMERAS
 
 
 class CameraPanel:

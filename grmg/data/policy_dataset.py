@@ -43,11 +43,12 @@ from torch.utils.data import Dataset
 from grmg.data.frames import EpisodeData, load_folder
 from grmg.data.goalgen_dataset import chw
 from grmg.data.selection import WITH_ACTIONS, Selection
-from grmg.episodes.channels import ACTION_DIM, CAMERAS, STATE_DIM
+from grmg.episodes.channels import ACTION_DIM, STORED_STATE_DIM
 from grmg.episodes.schema import ANNOTATIONS, WRIST_VIEW
+from grmg.sim.cameras import CAMERAS
 
 # The video samples' state: EE at the origin, identity orientation (w, x, y, z), gripper closed, joints 0.
-STILL_STATE = np.zeros(STATE_DIM, dtype=np.float32)
+STILL_STATE = np.zeros(STORED_STATE_DIM, dtype=np.float32)
 STILL_STATE[3] = 1.0
 
 

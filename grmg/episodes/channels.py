@@ -18,13 +18,13 @@ from google.protobuf.descriptor import FileDescriptor
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 
 from grmg.episodes.schema import EpisodeMeta
+from grmg.sim.cameras import CAMERAS
 
-CAMERAS = ("static", "wrist")
 TOPIC_CAMERA = {cam: f"/camera/{cam}" for cam in CAMERAS}
 TOPIC_EE_POSE = "/ee_pose"
 TOPIC_STATE = "/state"
 TOPIC_ACTION = "/action"
-STATE_DIM = 15  # ee_pos 3 + ee_quat 4 (wxyz) + gripper 1 + joints 7
+STORED_STATE_DIM = 15  # the stored /state vector: ee_pos 3 + ee_quat 4 (wxyz) + gripper 1 + joints 7
 ACTION_DIM = 7
 
 

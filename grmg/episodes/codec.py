@@ -15,7 +15,8 @@ import numpy as np
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 
-from grmg.episodes.channels import ACTION_DIM, CAMERAS, TOPIC_ACTION, TOPIC_CAMERA, TOPIC_EE_POSE, TOPIC_STATE
+from grmg.episodes.channels import ACTION_DIM, TOPIC_ACTION, TOPIC_CAMERA, TOPIC_EE_POSE, TOPIC_STATE
+from grmg.sim.cameras import CAMERAS
 
 WORLD_FRAME = "world"
 

@@ -22,11 +22,12 @@ from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
-from grmg.episodes.channels import CAMERAS, CHANNELS, TOPIC_ACTION, TOPIC_CAMERA, TOPIC_EE_POSE, TOPIC_STATE
+from grmg.episodes.channels import CHANNELS, TOPIC_ACTION, TOPIC_CAMERA, TOPIC_EE_POSE, TOPIC_STATE
 from grmg.episodes.channels import required_topics as _required
 from grmg.episodes.codec import decode_action, decode_jpeg, decode_pose, decode_state
 from grmg.episodes.errors import EpisodeError
 from grmg.episodes.schema import METADATA_NAME, EpisodeMeta
+from grmg.sim.cameras import CAMERAS
 
 MAGIC = b"\x89MCAP0\r\n"  # at the start and at the very end of every complete MCAP file
 # Everything the mcap library or a damaged byte stream can raise while parsing records.

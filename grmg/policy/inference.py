@@ -16,11 +16,12 @@ import numpy as np
 import torch
 
 from grmg.checkpoint import load_model_checkpoint
+from grmg.episodes.channels import STORED_STATE_DIM
 from grmg.images import resize_square
 from grmg.policy.config import PolicyConfig
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.model import PolicyModel
-from grmg.policy.state import RAW_STATE_DIM, to_env_actions
+from grmg.policy.state import to_env_actions
 
 TASK_NAME = "policy"  # the checkpoint's "task" field
 KIND = "a policy one"  # how a refusal names what was expected
@@ -95,9 +96,9 @@ class Policy:
         cfg = self.config
         states = np.asarray(states_hist, dtype=np.float32)
         t = len(states)
-        if states.ndim != 2 or states.shape[1] != RAW_STATE_DIM or not 1 <= t <= cfg.history:
+        if states.ndim != 2 or states.shape[1] != STORED_STATE_DIM or not 1 <= t <= cfg.history:
             raise ValueError(
-                f"states_hist must be (T, {RAW_STATE_DIM}) with 1 <= T <= {cfg.history}, got shape {states.shape}"
+                f"states_hist must be (T, {STORED_STATE_DIM}) with 1 <= T <= {cfg.history}, got shape {states.shape}"
             )
         if not np.isfinite(states).all():
             raise ValueError("states_hist contains NaN or infinite values")

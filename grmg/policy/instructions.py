@@ -14,7 +14,7 @@ from typing import Protocol
 
 import torch
 
-from grmg.policy.model import TEXT_DIM
+from grmg.text import EMBED_DIM
 
 
 class _Encoded(Protocol):
@@ -30,7 +30,7 @@ class SentenceEncoder(Protocol):
 def embed_instructions(instructions: Sequence[str], encoder: SentenceEncoder) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, 384) float32 pooled embeddings (zeros where empty) and (B,) bool has-text flags, on CPU."""
     has_text = torch.tensor([bool(s.strip()) for s in instructions], dtype=torch.bool)
-    pooled = torch.zeros(len(instructions), TEXT_DIM)
+    pooled = torch.zeros(len(instructions), EMBED_DIM)
     texts = [s.strip() for s in instructions if s.strip()]
     if texts:
         pooled[has_text] = encoder.encode(texts).pooled.float().cpu()

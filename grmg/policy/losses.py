@@ -26,6 +26,7 @@ from grmg.policy.cvae import kl_to_standard_normal
 from grmg.policy.heads import normalised_patches
 from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import normalise_arm
+from grmg.sim.cameras import CAMERAS
 
 
 def masked_mean(values: torch.Tensor, mask: torch.Tensor, count: torch.Tensor | None = None) -> torch.Tensor:
@@ -52,7 +53,7 @@ def masked_terms(
         "kl": (kl_to_standard_normal(out.mu, out.logvar), action_mask[..., 0]),
         "progress": ((out.progress - batch["progress"]).square(), batch["progress_mask"]),
     }
-    for cam in ("static", "wrist"):
+    for cam in CAMERAS:
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)
         masked[f"future_{cam}"] = ((out.future[cam] - target).square().mean((-1, -2)), batch[f"future_{cam}_mask"])
     return masked

@@ -25,9 +25,8 @@ from grmg.policy.heads import FutureDecoder, ProgressHead
 from grmg.policy.image_encoder import ImageEncoder, random_shift
 from grmg.policy.layers import Stack
 from grmg.policy.mask import TokenLayout
-from grmg.policy.state import STATE_DIM, normalise_arm, relative_state
-
-TEXT_DIM = 384  # all-MiniLM-L6-v2's sentence embedding
+from grmg.policy.state import STATE_FEATURE_DIM, normalise_arm, relative_state
+from grmg.text import EMBED_DIM
 
 
 @dataclass
@@ -48,9 +47,9 @@ class PolicyModel(nn.Module):
         goal_tokens = config.resampler_tokens if config.use_goal_image else 0
         self.layout = TokenLayout(goal_tokens, config.resampler_tokens, config.obs_tokens)
         self.images = ImageEncoder(config)
-        self.text_proj = nn.Linear(TEXT_DIM, d)
+        self.text_proj = nn.Linear(EMBED_DIM, d)
         self.null_text = nn.Parameter(torch.randn(d) * 0.02)
-        self.state_proj = nn.Linear(STATE_DIM, d)
+        self.state_proj = nn.Linear(STATE_FEATURE_DIM, d)
         self.slot_emb = nn.Parameter(torch.randn(self.layout.per_step, d) * 0.02)  # query slots: their whole content
         self.step_emb = nn.Parameter(torch.randn(config.history, 1, d) * 0.02)
         self.goal_emb = nn.Parameter(torch.randn(config.resampler_tokens, d) * 0.02)

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import torch
 
+from grmg.episodes.channels import STORED_STATE_DIM
 from grmg.policy.config import PolicyConfig
 
-STATE_DIM = 10  # dp 3 + rot6 6 + gripper 1
-RAW_STATE_DIM = 15
+STATE_FEATURE_DIM = 10  # what the model sees per step: dp 3 + rot6 6 + gripper 1
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
@@ -42,8 +42,8 @@ def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
 
 def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     """(B, T, 15) raw world-frame states -> (B, T, 10) relative to each window's step 0."""
-    if states.shape[-1] != RAW_STATE_DIM:
-        raise ValueError(f"states must have {RAW_STATE_DIM} values per step, got shape {tuple(states.shape)}")
+    if states.shape[-1] != STORED_STATE_DIM:
+        raise ValueError(f"states must have {STORED_STATE_DIM} values per step, got shape {tuple(states.shape)}")
     pos, rot = states[..., :3], quat_to_matrix(states[..., 3:7])
     r0_t = rot[:, :1].transpose(-1, -2)  # (B, 1, 3, 3): R0^T
     dp = (r0_t @ (pos - pos[:, :1]).unsqueeze(-1)).squeeze(-1) / config.state_pos_scale

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from grmg.sim.cameras import CAMERAS
 from grmg.sim.controller import ControllerConfig
 from grmg.sim.embodiments import embodiment_class
 from grmg.sim.gripper import EE_SITE, FINGER_JOINTS, FINGER_MAX, GRIPPER_ACTUATOR
@@ -40,7 +41,6 @@ from grmg.sim.scene import (
 from grmg.sim.variants import get_variant
 from grmg.sim.world import BlockState, WorldState
 
-CAMERAS = ("static", "wrist")
 MAX_DPOS = 0.05  # m per control step, per axis; larger deltas saturate
 MAX_DROT = 0.3  # rad per control step, per axis
 
