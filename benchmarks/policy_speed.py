@@ -26,7 +26,7 @@ from report import add_out_option, markdown_table, parse_args, save, settings
 
 from grmg.datagen import GenerateConfig, generate
 from grmg.policy import Policy, get_config
-from grmg.policy.train_task import TRAIN_DEFAULTS, PolicyTask
+from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
 from grmg.train import TrainConfig, Trainer
 
 # (batch size, steps) measured per configuration; gpu is cut down so that it fits a CPU run.
@@ -36,7 +36,7 @@ RUNS = {"tiny": (8, 20), "cpu": (32, 8), "gpu": (4, 4)}
 def train_rate(name: str, data: Path, work: Path) -> float:
     batch, steps = RUNS[name]
     task = PolicyTask(data, get_config(name), cache_dir=work / "cache")
-    base = TRAIN_DEFAULTS[name]
+    base = TRAIN_PRESETS[name]
     config = TrainConfig(
         **{
             **base.to_json(),

@@ -7,8 +7,6 @@ from pathlib import Path
 
 
 def _run(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     from grmg.commands.fit import fit_or_exit
     from grmg.data import Selection, default_cache_dir
     from grmg.goalgen.config import get_config
@@ -22,7 +20,7 @@ def _run(args: argparse.Namespace) -> int:
         config = get_config(args.config, use_progress=not args.no_progress)
         variants = tuple(v.strip().upper() for v in args.variants.split(",")) if args.variants else None
         selection = Selection(variants=variants, holdout=args.holdout)
-        train_config = config_from_args(args, replace(TRAIN_PRESETS[args.config]))
+        train_config = config_from_args(args, TRAIN_PRESETS[args.config])
     except ValueError as e:
         raise SystemExit(f"grmg train goalgen: {e}") from None
     cache = None if args.no_cache else Path(args.cache or default_cache_dir(data))
@@ -54,5 +52,5 @@ def register(train_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", help="decoded-frame cache folder (default DATA/.cache/frames)")
     p.add_argument("--no-cache", action="store_true", help="decode JPEGs on every access instead")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_config_flags(p)
+    add_config_flags(p, presets=True)
     p.set_defaults(func=_run)

@@ -26,37 +26,20 @@ Under torchrun the same command trains with DistributedDataParallel.
 """
 
 
-# The shared loop's settings offered here (name, type, help); unset ones keep --config's default.
-_TRAIN_FLAGS = (
-    ("steps", int, "optimiser steps"),
-    ("batch_size", int, "global batch size (split across DDP ranks)"),
-    ("lr", float, "peak learning rate (AdamW, warmup then cosine)"),
-    ("warmup_steps", int, "linear warmup steps"),
-    ("seed", int, "seed of initialisation, data order and noise"),
-    ("device", str, "auto (cuda when present), cpu or cuda[:N]"),
-    ("num_workers", int, "DataLoader worker processes"),
-    ("precision", str, "fp32 or bf16 (autocast)"),
-    ("log_every", int, "steps between log lines"),
-    ("ckpt_every", int, "steps between checkpoints"),
-)
-
-
 def _names(text: str | None) -> tuple[str, ...] | None:
     return tuple(p.strip().upper() for p in text.split(",") if p.strip()) if text else None
 
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from grmg.commands.fit import fit_or_exit
     from grmg.data import default_cache_dir
     from grmg.policy.config import get_config
-    from grmg.policy.train_task import TRAIN_DEFAULTS, PolicyTask
+    from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
+    from grmg.train.flags import config_from_args
 
     try:
         model = get_config(args.config).with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
-        overrides = {name: getattr(args, name) for name, _, _ in _TRAIN_FLAGS if getattr(args, name) is not None}
-        train = dataclasses.replace(TRAIN_DEFAULTS[args.config], **overrides)
+        train = config_from_args(args, TRAIN_PRESETS[args.config])
         task = PolicyTask(
             data=args.data,
             config=model,
@@ -77,6 +60,8 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def register(models: argparse._SubParsersAction) -> None:
+    from grmg.train.flags import add_config_flags
+
     p = models.add_parser(
         "policy",
         help="train the goal-conditioned policy (video pretraining, pretrain on action data, finetune on labelled)",
@@ -96,6 +81,5 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default DATA/.cache/frames)")
     p.add_argument("--resume", action="store_true", help="continue the run folder's newest checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    for name, kind, what in _TRAIN_FLAGS:
-        p.add_argument("--" + name.replace("_", "-"), type=kind, help=f"{what} (default: per --config)")
+    add_config_flags(p, presets=True)
     p.set_defaults(func=_cmd_train_policy)

@@ -117,7 +117,7 @@ class PolicyTask(TrainTask):
 
 # The loop's settings per model size: DESIGN.md's AdamW at lr 1e-3 with warmup, cosine and clipping
 # at 1.0. `cpu` is about an hour on two shared cores (~19 samples/s, benchmarks/results/policy_speed.md).
-TRAIN_DEFAULTS = {
+TRAIN_PRESETS = {
     "tiny": TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every=10, ckpt_every=100),
     "cpu": TrainConfig(steps=2000, batch_size=32, lr=1e-3, warmup_steps=200, log_every=25, ckpt_every=250),
     "gpu": TrainConfig(steps=50_000, batch_size=128, lr=1e-3, warmup_steps=2000, ckpt_every=2500, num_workers=8),

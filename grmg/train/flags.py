@@ -17,12 +17,30 @@ def _optional_float(text: str) -> float | None:
     return None if text.lower() == "none" else float(text)
 
 
-def add_config_flags(parser: argparse.ArgumentParser) -> None:
-    """One flag per TrainConfig field; a flag not given leaves the base config's value."""
+# What the less obvious fields mean, in the help text; every other field's help is its default.
+_HELP = {
+    "steps": "optimiser steps",
+    "batch_size": "global batch size (split across DDP ranks)",
+    "lr": "peak learning rate (AdamW, warmup then cosine)",
+    "warmup_steps": "linear warmup steps",
+    "seed": "seed of initialisation, data order and noise",
+    "device": "auto (cuda when present), cpu or cuda[:N]",
+    "num_workers": "DataLoader worker processes",
+    "precision": "fp32 or bf16 (autocast)",
+    "log_every": "steps between log lines",
+    "ckpt_every": "steps between checkpoints",
+}
+
+
+def add_config_flags(parser: argparse.ArgumentParser, presets: bool = False) -> None:
+    """One flag per TrainConfig field; a flag not given leaves the base config's value. With `presets`
+    the base is the model's preset for its --config, and the help says so."""
     hints = typing.get_type_hints(TrainConfig)
     for f in dataclasses.fields(TrainConfig):
         flag, kind = "--" + f.name.replace("_", "-"), hints[f.name]
-        common = {"default": argparse.SUPPRESS, "help": f"(default {f.default})"}
+        default = "default: per --config" if presets else f"default {f.default}"
+        what = f"{_HELP[f.name]} " if f.name in _HELP else ""
+        common = {"default": argparse.SUPPRESS, "help": f"{what}({default})"}
         if kind is bool:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, **common)
         elif f.name == "betas":
