@@ -32,7 +32,7 @@ import torch
 from report import markdown_table, save
 
 from grmg.checkpoint import load_checkpoint
-from grmg.data import PolicyDataset, Selection, default_cache_dir
+from grmg.datasets import PolicyDataset, Selection, default_cache_dir
 from grmg.policy import PolicyModel, get_config
 from grmg.policy.losses import masked_terms, training_forward
 from grmg.policy.train_task import PolicyTask, data_config

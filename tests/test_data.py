@@ -12,7 +12,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from grmg.data import (
+from grmg.datasets import (
     FrameCache,
     GoalGenDataConfig,
     GoalGenDataset,

@@ -170,7 +170,7 @@ class Lab:
         """A folder of hard links to the episodes of `sources` (for `fraction` < 1 only the first
         share of each task's full episodes, the selection `--fraction` makes), so that one training
         run sees several generated parts without generating them again."""
-        from grmg.data.selection import Selection, select_episodes
+        from grmg.datasets.selection import Selection, select_episodes
 
         key = [str(p) for p in sources] + [str(fraction)]
         out = self.work / "data" / f"{label}-{_key(key)}"

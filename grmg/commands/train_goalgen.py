@@ -8,7 +8,7 @@ from pathlib import Path
 
 def _run(args: argparse.Namespace) -> int:
     from grmg.commands.fit import fit_or_exit
-    from grmg.data import Selection, default_cache_dir
+    from grmg.datasets import Selection, default_cache_dir
     from grmg.goalgen.config import get_config
     from grmg.goalgen.train_task import TRAIN_PRESETS, GoalGenTask
     from grmg.train.flags import config_from_args

@@ -32,7 +32,7 @@ def _names(text: str | None) -> tuple[str, ...] | None:
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.commands.fit import fit_or_exit
-    from grmg.data import default_cache_dir
+    from grmg.datasets import default_cache_dir
     from grmg.policy.config import get_config
     from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
     from grmg.train.flags import config_from_args

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from grmg.data import GoalGenDataConfig, GoalGenDataset, Selection
+from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection
 from grmg.evaluation.goal_metrics import GoalImageScores, score
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import GoalGenerator

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from grmg.data import GoalGenDataConfig, GoalGenDataset, Selection
+from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import TASK_NAME, GoalGenerator
 from grmg.goalgen.model import GoalDiffusion, diffusion_loss, noise_scheduler, to_unit

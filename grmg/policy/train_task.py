@@ -28,8 +28,8 @@ from torch import nn
 from torch.utils.data import Dataset, default_collate
 
 from grmg.checkpoint import load_model_checkpoint
-from grmg.data import PolicyDataConfig, PolicyDataset, Selection
-from grmg.data.selection import WITH_ACTIONS
+from grmg.datasets import PolicyDataConfig, PolicyDataset, Selection
+from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
 from grmg.policy.inference import KIND, TASK_NAME

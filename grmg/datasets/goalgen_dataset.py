@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from torch.utils.data import Dataset
 
-from grmg.data.frames import EpisodeData, load_folder
-from grmg.data.selection import WITH_TEXT, Selection
+from grmg.datasets.frames import EpisodeData, load_folder
+from grmg.datasets.selection import WITH_TEXT, Selection
 from grmg.progress import progress_bin
 
 

@@ -4,10 +4,10 @@
 (every episode with actions). Both take a ``Selection`` (annotation, variant, task, fraction).
 """
 
-from grmg.data.frames import EpisodeData, FrameCache, default_cache_dir, load_episodes
-from grmg.data.goalgen_dataset import GoalGenDataConfig, GoalGenDataset
-from grmg.data.policy_dataset import PolicyDataConfig, PolicyDataset
-from grmg.data.selection import WITH_ACTIONS, WITH_TEXT, Selection, is_held_out, select_episodes
+from grmg.datasets.frames import EpisodeData, FrameCache, default_cache_dir, load_episodes
+from grmg.datasets.goalgen_dataset import GoalGenDataConfig, GoalGenDataset
+from grmg.datasets.policy_dataset import PolicyDataConfig, PolicyDataset
+from grmg.datasets.selection import WITH_ACTIONS, WITH_TEXT, Selection, is_held_out, select_episodes
 
 __all__ = [
     "WITH_ACTIONS",

@@ -26,7 +26,7 @@ from typing import Protocol
 import numpy as np
 from tqdm import tqdm
 
-from grmg.data.selection import Selection, restrict, select_episodes
+from grmg.datasets.selection import Selection, restrict, select_episodes
 from grmg.episodes import EpisodeMeta, read_episode
 from grmg.episodes.codec import decode_jpeg
 from grmg.images import resize_square

@@ -40,9 +40,9 @@ from pathlib import Path
 import numpy as np
 from torch.utils.data import Dataset
 
-from grmg.data.frames import EpisodeData, load_folder
-from grmg.data.goalgen_dataset import chw
-from grmg.data.selection import WITH_ACTIONS, Selection
+from grmg.datasets.frames import EpisodeData, load_folder
+from grmg.datasets.goalgen_dataset import chw
+from grmg.datasets.selection import WITH_ACTIONS, Selection
 from grmg.episodes.channels import ACTION_DIM, STORED_STATE_DIM
 from grmg.episodes.schema import ANNOTATIONS, WRIST_VIEW
 from grmg.sim.cameras import CAMERAS
