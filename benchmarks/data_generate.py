@@ -17,7 +17,7 @@ from pathlib import Path
 
 from report import RESULTS, add_out_option, parse_args, save
 
-from grmg.datagen import GenerateConfig, generate
+from grmg.generation import GenerateConfig, generate
 
 
 def measure(embodiment: str, episodes: int, image_size: int) -> dict[str, float]:

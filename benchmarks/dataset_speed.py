@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 from report import RESULTS, add_out_option, markdown_table, parse_args, save, settings
 
-from grmg.datagen import GenerateConfig, generate
 from grmg.datasets import GoalGenDataConfig, GoalGenDataset, PolicyDataConfig, PolicyDataset
+from grmg.generation import GenerateConfig, generate
 
 
 def rate(dataset, samples: int, seed: int = 0) -> float:

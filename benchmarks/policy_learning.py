@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from grmg.cli import main as cli_main
-from grmg.datagen import GenerateConfig, generate
+from grmg.generation import GenerateConfig, generate
 from grmg.policy import Policy, PolicyModel
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, Observation, TabletopEnv

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from report import add_out_option, markdown_table, parse_args, save, settings
 
-from grmg.datagen import GenerateConfig, generate
+from grmg.generation import GenerateConfig, generate
 from grmg.policy import Policy, get_config
 from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
 from grmg.train import TrainConfig, Trainer

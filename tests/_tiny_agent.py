@@ -12,7 +12,7 @@ from pathlib import Path
 import rerun.chunk
 import torch
 
-from grmg.datagen import GenerateConfig, generate
+from grmg.generation import GenerateConfig, generate
 from grmg.goalgen import get_config as goalgen_config
 from grmg.goalgen.train_task import GoalGenTask
 from grmg.policy import get_config as policy_config

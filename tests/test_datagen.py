@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from grmg.cli import main
-from grmg.datagen import GenerateConfig, GenerationError, generate, plan_episode
 from grmg.episodes import read_episode
+from grmg.generation import GenerateConfig, GenerationError, generate, plan_episode
 from grmg.sim.tasks import TASKS
 
 FAST_TASKS = ("open_drawer", "turn_on_light", "lift_red_block")

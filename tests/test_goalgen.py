@@ -16,8 +16,8 @@ import rerun.chunk
 import torch
 
 from grmg.cli import main
-from grmg.datagen import GenerateConfig, generate
 from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection, is_held_out, select_episodes
+from grmg.generation import GenerateConfig, generate
 from grmg.goalgen import GoalGenerator, get_config
 from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, sample_goals, to_unit
 from grmg.goalgen.train_task import GoalGenTask

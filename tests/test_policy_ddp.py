@@ -25,7 +25,7 @@ from _train_worker import policy_run
 from safetensors.torch import load_file
 
 from grmg.checkpoint import load_checkpoint
-from grmg.datagen import GenerateConfig, generate
+from grmg.generation import GenerateConfig, generate
 from grmg.train import Trainer
 
 ROOT = Path(__file__).parents[1]

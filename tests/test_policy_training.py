@@ -15,8 +15,8 @@ from torch.utils.data import Subset
 
 from grmg.checkpoint import load_checkpoint, save_model_checkpoint
 from grmg.cli import main as cli_main
-from grmg.datagen import GenerateConfig, generate
 from grmg.datasets import PolicyDataset
+from grmg.generation import GenerateConfig, generate
 from grmg.policy import Policy, get_config
 from grmg.policy.state import to_env_actions
 from grmg.policy.train_task import PolicyTask, data_config

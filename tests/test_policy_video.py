@@ -14,8 +14,8 @@ from _policy_fit import fit_batch, handful
 
 from grmg.checkpoint import load_checkpoint
 from grmg.cli import main as cli_main
-from grmg.datagen import GenerateConfig, generate
 from grmg.episodes.video import import_video
+from grmg.generation import GenerateConfig, generate
 from grmg.policy import PolicyModel, get_config
 from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.train_task import PolicyTask

@@ -1,4 +1,4 @@
-"""`grmg data generate`: scripted demonstrations and play into a recordings folder (grmg/datagen.py)."""
+"""`grmg data generate`: scripted demonstrations and play into a recordings folder (grmg/generation.py)."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def _names(text: str) -> tuple[str, ...]:
 def _cmd_generate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from grmg.datagen import GenerateConfig, GenerationError, generate
+    from grmg.generation import GenerateConfig, GenerationError, generate
     from grmg.sim.tasks import TASKS
     from grmg.sim.variants import TRAIN_VARIANTS
 
