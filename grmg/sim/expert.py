@@ -13,8 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grmg.sim.ee_delta import ee_delta
 from grmg.sim.env import TabletopEnv
-from grmg.sim.rotations import mat_to_euler, quat_to_mat, rot_z, wrap_angle, yaw_of
+from grmg.sim.rotations import quat_to_mat, rot_z, wrap_angle, yaw_of
 from grmg.sim.scene import (
     BLOCK_HALF,
     BUTTON_BASE_TOP,
@@ -65,12 +66,8 @@ class _Motion:
 
     def _action(self, target: np.ndarray, yaw: float, speed: float, turn: float = 0.3) -> np.ndarray:
         pos, rot = self.env.ee_pose()
-        error = target - pos
-        dist = np.linalg.norm(error)
-        step = error if dist <= speed else error * (speed / dist)
-        desired = rot_z(yaw) @ R_DOWN
-        drot = np.clip(mat_to_euler(rot.T @ desired), -turn, turn)
-        return np.concatenate([rot.T @ step, drot, [self.gripper]])
+        arm = ee_delta(pos, rot, target, rot_z(yaw) @ R_DOWN, max_step=speed, max_drot=turn)
+        return np.concatenate([arm, [self.gripper]])
 
     def goto(
         self, target, yaw: float, tol: float = 0.004, max_steps: int = 60, speed: float | None = None, turn: float = 0.3
