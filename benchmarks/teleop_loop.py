@@ -23,21 +23,23 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the scripted tab and headless Chromium
 
 import cv2
 import numpy as np
+from headless import open_page
 from report import add_out_option, parse_args, save, settings
+from wsclient import ScriptedTab
 
 from grmg.sim.env import EnvConfig, TabletopEnv
 from workbench.app import Workbench
 from workbench.config import WorkbenchConfig
-from workbench.headless import open_page
-from workbench.wsclient import ScriptedTab
 
 
 def _wait(condition, timeout_s: float = 10.0) -> bool:

@@ -16,13 +16,13 @@ import cv2
 import numpy as np
 import pytest
 from workbench_helpers import controlling_tab, running_workbench, wait_for
+from wsclient import ScriptedTab
 
 from grmg.cli import main as cli_main
 from grmg.episodes import read_episode, read_meta
 from workbench.browser import option_label
 from workbench.labels import suggestions
 from workbench.server import PortInUseError, start_server
-from workbench.wsclient import ScriptedTab
 
 
 @pytest.fixture

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from headless import open_page
 from playwright.sync_api import sync_playwright
 from workbench_helpers import start_workbench, wait_for
 
 from grmg.episodes import read_episode
-from workbench.headless import open_page
 
 ARTIFACTS = Path(__file__).resolve().parents[1] / "test-artifacts"
 

@@ -10,10 +10,10 @@ import pytest
 from _tiny_agent import TinyModels, train_tiny
 from test_workbench_app import _drag_to, _episodes, _notes
 from workbench_helpers import controlling_tab, running_workbench, wait_for
+from wsclient import ScriptedTab
 
 from grmg.episodes import read_episode
 from grmg.sim.tasks import TASKS, Task, facts_from_world, feasible_tasks
-from workbench.wsclient import ScriptedTab
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,10 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from wsclient import ScriptedTab
+
 from workbench.app import Workbench
 from workbench.config import WorkbenchConfig
-from workbench.wsclient import ScriptedTab
 
 
 def wait_for(condition: Callable[[], object], what: str, timeout_s: float = 20.0) -> None:

@@ -70,7 +70,7 @@ class Workbench:
         with server.gui.add_folder("Record"):
             self.record = RecordPanel(ui, session)
         with server.gui.add_folder("Run policy", expand_by_default=False):
-            self.policy = PolicyPanel(ui, session, self.teleop, self.record, self.config.policy, self.config.goalgen)
+            self.policy = PolicyPanel(ui, session, self.config.policy, self.config.goalgen)
         self.player = ReplayPlayer(session, self.mirror, self.cameras)
         with server.gui.add_folder("Episodes", expand_by_default=False):
             self.browser = EpisodeBrowser(ui, self.player)

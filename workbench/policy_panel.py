@@ -21,18 +21,14 @@ from grmg.episodes.labels import validate_label
 from grmg.sim.env import Observation
 from grmg.sim.tasks import TASKS, facts_from_world
 from workbench.instruction_field import InstructionField
-from workbench.labels import match_task
-from workbench.record_panel import RecordPanel
+from workbench.labels import match_task, resolve_label
 from workbench.session import Session, StepEvent
-from workbench.teleop import TeleopPanel
 from workbench.ui import Ui
 
 
 class PolicyPanel:
-    def __init__(
-        self, ui: Ui, session: Session, teleop: TeleopPanel, record: RecordPanel, policy: str, goalgen: str
-    ) -> None:
-        self.session, self.teleop, self.record, self.status = session, teleop, record, ui.status
+    def __init__(self, ui: Ui, session: Session, policy: str, goalgen: str) -> None:
+        self.session, self.status = session, ui.status
         gui, arbiter = ui.server.gui, ui.arbiter
         self.policy_path = gui.add_text("Policy checkpoint", initial_value=policy, hint="checkpoint or run folder")
         self.goalgen_path = gui.add_text(
@@ -87,23 +83,18 @@ class PolicyPanel:
             agent.start_task(self._task, instruction, self.session.env)
             self.session.set_driver(self._act)
             self.agent = agent
-        if self.teleop.gizmo is not None:
-            self.teleop.gizmo.visible = False  # the target follows the arm: nothing to drag
         self._show_running(True)
         until = f"until {task} succeeds or " if task else "for "
         self.status.say(f"The policy drives: {instruction!r}, {until}{int(self.max_steps.value)} steps.")
 
     def finish(self, why: str) -> None:
-        """Stop the agent; the gizmo takes over where the arm is."""
+        """Stop the agent; the gizmo takes over where the arm is (the Teleop panel is told by the session)."""
         with self.session.lock:
             if self.agent is None:
                 return
             steps = self.agent.state.step
             self.session.clear_driver()
             self.agent = None
-        self.teleop.sync()
-        if self.teleop.gizmo is not None:
-            self.teleop.gizmo.visible = True
         self._show_running(False)
         self.status.say(f"Policy {why} after {steps} steps.")
 
@@ -111,8 +102,7 @@ class PolicyPanel:
         instruction = self.agent.state.instruction if self.agent is not None else ""
         self.finish("handed over")
         if self.record_correction.value:
-            self.record.instruction.value = instruction
-            self.record.start()
+            self.session.start_recording(resolve_label(instruction, no_text=False))  # the Record panel shows it
             self.status.say("You have the arm and the correction is recording: drag the gizmo, then Save or Discard.")
 
     # ------------------------------------------------------------------ the control step

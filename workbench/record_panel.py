@@ -2,7 +2,8 @@
 
 The instruction field takes free text; the suggestions dropdown fills it with one of the task
 registry's phrasings; "No text label" overrides both. All three outcomes are normal (see
-:mod:`workbench.labels`). The label is read when Save is pressed.
+:mod:`workbench.labels`). The label is read when Save is pressed. A recording started elsewhere (the
+Run policy panel's Take over, through the session) shows here the same way, with its instruction.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ class RecordPanel:
         self.record.on_click(arbiter.command(lambda _: self.start()))
         self.save.on_click(arbiter.command(lambda _: self.finish(interrupted=False)))
         self.discard.on_click(arbiter.command(lambda _: self.drop()))
+        session.recording_listeners.append(self._started)
 
     def label(self) -> Label:
         no_text = self.no_text.value
@@ -51,7 +53,12 @@ class RecordPanel:
         return resolve_label(text, no_text)
 
     def start(self) -> None:
-        episode = self.session.start_recording(self.label())
+        self.session.start_recording(self.label())
+
+    def _started(self, episode: str, label: Label) -> None:
+        """A recording began (Record here, or Take over): show it, with its instruction in the field."""
+        if label.instruction and label.instruction != " ".join(self.instruction.value.split()):
+            self.instruction.value = label.instruction
         self._show_recording(True)
         self.status.say(f"Recording {episode} (variant {self.session.variant}, seed {self.session.seed}).")
 

@@ -1,8 +1,11 @@
 """The one simulated scene every browser tab looks at: simulator, teleop target, recorder, control loop.
 
-Nothing here knows about viser: the panels call these methods and subscribe to two events, so the
-logic is testable without a server. Every method takes the session's lock; the control loop holds
-it for one step (IK, physics, two camera renders, the frame written), so GUI callbacks from viser's
+Nothing here knows about viser: the panels call these methods and subscribe to its events (a step,
+a scene change, a policy taking or giving back the arm, a recording started), so the logic is
+testable without a server, and one panel reaches another only through the session: Take over clears
+the driver and starts a recording here, and the Teleop and Record panels, told of it, show the gizmo
+and the recording. Every method takes the session's lock; the control loop holds it for one step
+(IK, physics, two camera renders, the frame written), so GUI callbacks from viser's
 thread pool never see a half-stepped simulator.
 
 An *autopilot* (the Run policy panel's agent) may replace the gizmo as the action source:
@@ -52,6 +55,8 @@ class Session:
         self.recorder = Recorder(config.recordings, config.control_hz)
         self.step_listeners: list[Callable[[StepEvent], None]] = []
         self.scene_listeners: list[Callable[[TabletopEnv], None]] = []  # after reset or variant change
+        self.driver_listeners: list[Callable[[bool], None]] = []  # an autopilot took (True) or gave back the arm
+        self.recording_listeners: list[Callable[[str, Label], None]] = []  # a recording started: its id, label
         self.paused = False  # a replay is showing: the live scene holds still
         self.env = self._make_env(config.variant)
         self._retired: list[TabletopEnv] = []  # replaced by a variant change; closed by the next step
@@ -113,11 +118,17 @@ class Session:
         with self.lock:
             self._refuse_while_busy("run a policy")
             self.driver = act
+            self._driver_changed()
 
     def clear_driver(self) -> None:
         """Back to the gizmo, whose target and gripper command are the arm's now (they followed the autopilot)."""
         with self.lock:
             self.driver = None
+            self._driver_changed()
+
+    def _driver_changed(self) -> None:
+        for listener in self.driver_listeners:
+            listener(self.driver is not None)
 
     def _refuse_while_busy(self, what: str) -> None:
         if self.driver is not None:
@@ -138,7 +149,10 @@ class Session:
                 raise RuntimeError("cannot record while replaying an episode: go back to live first")
             if self.driver is not None:
                 raise RuntimeError("cannot record while a policy drives: press Take over to record a correction")
-            return self.recorder.start(label, self.variant, self.seed, self.env.world_state())
+            episode = self.recorder.start(label, self.variant, self.seed, self.env.world_state())
+            for listener in self.recording_listeners:
+                listener(episode, label)
+            return episode
 
     def save_recording(self, label: Label, interrupted: bool = False) -> SavedEpisode | None:
         with self.lock:

@@ -3,7 +3,8 @@
 Dragging the gizmo sets the session's absolute EE target; the control loop moves the arm towards it
 through the same mink controller as every other action source (see :mod:`workbench.actions`). The
 gizmo stays where it is dropped -- it is the target, and the arm shows how far it got. A watcher's
-drag is undone by putting the gizmo back on the target for every tab.
+drag is undone by putting the gizmo back on the target for every tab. While a policy drives (the
+session's driver) the gizmo is hidden, and it comes back where the arm is when the policy stops.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class TeleopPanel:
         self.variant = server.gui.add_dropdown("Scene variant", tuple(VARIANTS), initial_value=session.variant)
         arbiter.input(self.variant, session.set_variant)
         self.seed = server.gui.add_markdown("")
+        session.driver_listeners.append(self._driven)
 
     def attach(self) -> None:
         """Create the gizmo on the current target: at start, and after the 3D scene was rebuilt (which
@@ -51,6 +53,14 @@ class TeleopPanel:
         self._show_gripper()
         self.variant.value = self.session.variant
         self.seed.content = f"Variant {self.session.variant}, seed {self.session.seed}"
+
+    def _driven(self, driving: bool) -> None:
+        """A policy took the arm (nothing to drag: the target follows it) or gave it back (the gizmo
+        starts where the arm is)."""
+        if not driving:
+            self.sync()
+        if self.gizmo is not None:
+            self.gizmo.visible = not driving
 
     async def _dragged(self, event: viser.TransformControlsEvent) -> None:
         # async: viser awaits it on its event loop, so drag updates are applied in order.
