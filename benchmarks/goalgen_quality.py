@@ -5,8 +5,7 @@
 
 Every run is scored with `grmg.evaluation.goal_eval` (the code behind `grmg eval --goal-images`) on the
 same frames of DATA's held-out episodes, next to the trivial generator that returns the current
-frame. Mean PSNR flatters copying (frames where nothing moved score near-infinite dB), so the table
-also gives the MSE and SSIM, and the share of frames where a run beats the copy on MSE. A guidance
+frame, on the full frame (MSE, PSNR of the mean MSE, SSIM) and on the changed region (PSNR). A guidance
 sweep on the first ``--sweep-samples`` frames shows how much the two scales matter. Each run's model
 config (parameterisation), steps, first/last logged loss and logged training throughput are read from
 its folder.
@@ -28,7 +27,8 @@ import torch
 from report import RESULTS, add_out_option, markdown_table, save
 
 from grmg.checkpoint import load_checkpoint
-from grmg.evaluation.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
+from grmg.evaluation.goal_eval import GoalEvalSettings, evaluate_goal_images
+from grmg.evaluation.goal_metrics import GoalImageScores
 from grmg.goalgen import GoalGenerator
 
 SAMPLER, STEPS = "ddim", 10  # the same sampler for every run, whatever each saved
@@ -50,6 +50,10 @@ def run_info(run: Path) -> dict:
     }
 
 
+def cells(s: GoalImageScores) -> list[str]:
+    return [f"{s.mse:.0f}", f"{s.psnr:.2f}", f"{s.ssim:.3f}"]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, help="recordings folder the runs trained on (its held-out side is scored)")
@@ -62,41 +66,45 @@ def main() -> int:
 
     settings = GoalEvalSettings(samples=args.samples)
     rows, results = [], {"data": args.data, "samples": args.samples, "runs": {}}
-    copy_scored = None
+    copy = None
     for spec in args.runs:
         name, _, path = spec.partition("=")
         run = Path(path)
         gen = GoalGenerator.from_checkpoint(run, device="cpu", sampler=SAMPLER, sample_steps=STEPS)
         start = time.perf_counter()
-        scores = evaluate_goal_images(gen, args.data, settings, progress=False)
+        report = evaluate_goal_images(gen, args.data, settings, progress=False)
         wall = time.perf_counter() - start
-        if copy_scored is None:
-            copy_scored = evaluate_goal_images(CopyCurrentFrame(gen.config), args.data, settings, progress=False)
+        copy = report.copy_current_frame  # the same frames for every run
         sweep = []
         for text, image in SWEEP[: 0 if args.sweep_samples == 0 else None]:
             g = GoalGenerator.from_checkpoint(
                 run, device="cpu", sampler=SAMPLER, sample_steps=STEPS, text_guidance=text, image_guidance=image
             )
             s = evaluate_goal_images(g, args.data, replace(settings, samples=args.sweep_samples), progress=False)
-            sweep.append({"text_guidance": text, "image_guidance": image, **s.to_json()})
+            sweep.append({"text_guidance": text, "image_guidance": image, **s.generated.to_json()})
         info = run_info(run)
+        scores = report.generated
         results["runs"][name] = {"run": str(run), **info, "scores": scores.to_json(), "eval_s": round(wall, 1),
                                  "guidance_sweep": sweep}  # fmt: skip
         rows.append([name, f"{info['target']} / {info['prediction']}", str(info["step"]), f"{info['loss_last']:.4f}",
-                     f"{scores.mse:.0f}", f"{scores.psnr:.2f}", f"{scores.ssim:.3f}"])  # fmt: skip
+                     *cells(scores.full), f"{scores.changed.psnr:.2f}"])  # fmt: skip
         print(f"{name}: {scores.to_json()} ({wall:.0f} s)", flush=True)
-    results["copy_current_frame"] = copy_scored.to_json()
-    copy = copy_scored
-    rows.append(["copy of the current frame", "-", "-", "-", f"{copy.mse:.0f}", f"{copy.psnr:.2f}", f"{copy.ssim:.3f}"])
-    header = ["goals", "diffused / predicted", "steps", "last loss", "MSE (0-255)", "PSNR dB", "SSIM"]
-    note = f"{args.samples} frames of held-out episodes of `{args.data}`; 10 DDIM steps, guidance text 7.5 / image 2.5."
+    results["copy_current_frame"] = copy.to_json()
+    rows.append(["copy of the current frame", "-", "-", "-", *cells(copy.full), f"{copy.changed.psnr:.2f}"])
+    header = ["goals", "diffused / predicted", "steps", "last loss", "MSE (0-255)", "PSNR dB", "SSIM",
+              "changed PSNR dB"]  # fmt: skip
+    note = (
+        f"{args.samples} frames of held-out episodes of `{args.data}`; 10 DDIM steps, guidance text 7.5 / image 2.5. "
+        "PSNR of the mean MSE; changed: the region where the true goal differs from the current frame."
+    )
     md = [markdown_table("Goal generator quality on held-out frames", header, rows), note]
     for name, r in results["runs"].items():
         if r["guidance_sweep"]:
-            srows = [[str(g["text_guidance"]), str(g["image_guidance"]), f"{g['mse']:.0f}", f"{g['psnr']:.2f}",
-                      f"{g['ssim']:.3f}"] for g in r["guidance_sweep"]]  # fmt: skip
+            srows = [[str(g["text_guidance"]), str(g["image_guidance"]), f"{g['full']['mse']:.0f}",
+                      f"{g['full']['psnr']:.2f}", f"{g['full']['ssim']:.3f}", f"{g['changed']['psnr']:.2f}"]
+                     for g in r["guidance_sweep"]]  # fmt: skip
             title = f"Guidance sweep: {name}, first {args.sweep_samples} frames"
-            md += ["", markdown_table(title, ["text", "image", "MSE", "PSNR dB", "SSIM"], srows)]
+            md += ["", markdown_table(title, ["text", "image", "MSE", "PSNR dB", "SSIM", "changed PSNR dB"], srows)]
     save(args.out, "\n".join(md), results)
     return 0
 

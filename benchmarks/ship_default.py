@@ -66,9 +66,22 @@ def chain_row(name: str, report: dict, wall: float) -> dict:
     }
 
 
+def goal_rows(g: dict) -> list[str]:
+    """Model-card rows of a `grmg eval --goal-images` report: each goal source on both regions."""
+    s = g["settings"]
+    name = f"generated ({s['sampler']}, {s['sample_steps']} steps, guidance {s['text_guidance']}/{s['image_guidance']})"
+    rows = []
+    for label, scores in ((name, g["generated"]), ("copy of the current frame (reference)", g["copy_current_frame"])):
+        for region, r in scores.items():
+            cells = "- | - | -" if r["n"] == 0 else f"{r['mse']:.0f} | {r['psnr']:.2f} | {r['ssim']:.3f}"
+            rows.append(f"| {label} | {region} | {r['n']} | {cells} |")
+    return rows
+
+
 def markdown(card: dict) -> str:
     g = card["goal_images"]
-    c = g["copy_current_frame"]
+    if "generated" not in g:
+        raise SystemExit("eval.json holds goal image scores of the older format; rerun without --card-only")
     lines = [
         "# Model card: the shipped `default` GR-MG checkpoints",
         "",
@@ -92,11 +105,12 @@ def markdown(card: dict) -> str:
         "",
         "## Goal images (held-out episodes of the training data, id-hash split)",
         "",
-        "| goals | n | MSE (0-255) | PSNR dB | SSIM |",
-        "|---|---|---|---|---|",
-        f"| generated ({g['settings']['sampler']}, {g['settings']['sample_steps']} steps) | {g['scores']['n']} | "
-        f"{g['scores']['mse']:.0f} | {g['scores']['psnr']:.2f} | {g['scores']['ssim']:.3f} |",
-        f"| copy of the current frame (reference) | {c['n']} | {c['mse']:.0f} | {c['psnr']:.2f} | {c['ssim']:.3f} |",
+        "| goals | region | n | MSE (0-255) | PSNR dB (of the mean MSE) | SSIM |",
+        "|---|---|---|---|---|---|",
+        *goal_rows(g),
+        "",
+        "Changed region: pixels where any channel of the true goal differs from the current frame by more than",
+        "25 of 255, dilated by 5x5; frames without such pixels are left out of it.",
         "",
         "## Chains of 5 tasks (CALVIN-style; success of the first k tasks in a row)",
         "",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,8 @@ from grmg.cli import main
 from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection, is_held_out, select_episodes
 from grmg.generation import GenerateConfig, generate
 from grmg.goalgen import GoalGenerator, get_config
-from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, sample_goals, to_unit
+from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, to_unit
+from grmg.goalgen.sampling import GoalSampler
 from grmg.goalgen.train_task import GoalGenTask
 from grmg.text import get_text_encoder
 from grmg.train import TrainConfig, Trainer
@@ -62,17 +64,49 @@ def test_dropout_rates_match_instructpix2pix() -> None:
         assert rate == pytest.approx(0.05, abs=0.003)
 
 
-def test_dual_guidance_is_one_forward_pass_per_step() -> None:
-    cfg = get_config("tiny")
+@pytest.mark.parametrize(
+    ("guidance", "branches"),
+    [((7.5, 2.5), 3), ((3.0, 1.0), 2), ((2.0, 2.0), 2), ((1.0, 1.0), 1)],
+    ids=["dual", "text-only", "equal", "none"],
+)
+def test_guidance_is_one_forward_pass_per_step_over_the_conditionings_it_needs(
+    guidance: tuple[float, float], branches: int
+) -> None:
+    """Three conditionings in general, two when one guidance weight vanishes, one conditional forward
+    at 1.0 / 1.0; the guided prediction is the same as evaluating all three and combining them."""
+    cfg = get_config("tiny", text_guidance=guidance[0], image_guidance=guidance[1], sample_steps=3)
     model = GoalDiffusion(cfg).eval()
     batches = []
     model.unet.register_forward_hook(lambda _m, inp, _out: batches.append(inp[0].shape[0]))
     text = get_text_encoder("cpu")
     emb, null = text.encode(["open the drawer", "close the drawer"]), text.encode([""])
-    image = torch.zeros(2, 3, cfg.image_size, cfg.image_size)
-    out = sample_goals(model, image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
+    image = torch.rand(2, 3, cfg.image_size, cfg.image_size, generator=torch.Generator().manual_seed(2)) * 2 - 1
+    out = GoalSampler(model)(image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
     assert out.shape == (2, 3, 16, 16) and out.abs().max() <= 1
-    assert batches == [6] * cfg.sample_steps  # (text+image, image only, neither) x batch 2, once per step
+    assert batches == [2 * branches] * 3  # batch 2 per conditioning, once per step
+    # Evaluating all three conditionings (weights that sum to one, one nudged off zero) gives the same goals.
+    full = GoalSampler(GoalDiffusion(replace(cfg, image_guidance=guidance[1] + 1e-9)).eval())
+    full.model.load_state_dict(model.state_dict())
+    full.model.unet.register_forward_hook(lambda _m, inp, _out: batches.append(inp[0].shape[0]))
+    again = full(image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
+    assert batches[3:] == [6] * 3 and torch.allclose(out, again, atol=1e-5)
+
+
+def test_one_trailing_step_is_the_clean_estimate_from_pure_noise() -> None:
+    """"trailing" puts a single step at the last training timestep (pure noise); DDIM's old default
+    "leading" puts it at timestep 0, which asks a clean-data denoiser to denoise pure noise."""
+    seen = []
+    for spacing, first in (("trailing", 999), ("leading", 0), (None, 0)):
+        model = GoalDiffusion(get_config("tiny", sample_steps=1, timestep_spacing=spacing)).eval()
+        model.unet.register_forward_hook(lambda _m, inp, _out: seen.append(int(inp[1][0])))
+        text = get_text_encoder("cpu")
+        emb, null = text.encode(["open the drawer"]), text.encode([""])
+        GoalSampler(model)(torch.zeros(1, 3, 16, 16), emb.tokens, emb.mask, null.tokens, null.mask)
+        assert seen[-1] == first
+    with pytest.raises(ValueError, match="timestep_spacing"):
+        get_config("tiny", timestep_spacing="uniform")
+    with pytest.raises(ValueError, match="sample_steps"):
+        get_config("tiny", sample_steps=0)
 
 
 def test_change_target_starts_from_the_current_frame() -> None:
@@ -85,7 +119,7 @@ def test_change_target_starts_from_the_current_frame() -> None:
         model = GoalDiffusion(get_config("tiny", **params)).eval()
         torch.nn.init.zeros_(model.unet.conv_out.weight)
         torch.nn.init.zeros_(model.unet.conv_out.bias)
-        out = sample_goals(model, image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
+        out = GoalSampler(model)(image, emb.tokens, emb.mask, null.tokens, null.mask, torch.Generator().manual_seed(0))
         assert torch.allclose(out, image, atol=1e-5) == returns_image
 
 
@@ -164,14 +198,44 @@ def test_cli_trains_and_evaluates(data: Path, tmp_path: Path, capsys: pytest.Cap
     capsys.readouterr()
     assert main(["eval", "--goal-images", "--goalgen", str(run), "--data", str(data), "--split", "all",
                  "--samples", "5", "--json", "--quiet", "--text-guidance", "3"]) == 0  # fmt: skip
-    report = json.loads(capsys.readouterr().out)
-    scores, copy = report["scores"], report["copy_current_frame"]
-    assert scores["n"] == 5 and scores["mse"] > 0 and 0 < scores["psnr"] < 100 and -1 <= scores["ssim"] <= 1
+    report = json.loads(capsys.readouterr().out)  # the whole of stdout is the JSON report
+    assert list(report) == ["generated", "copy_current_frame", "settings"]
+    for source in ("generated", "copy_current_frame"):
+        assert list(report[source]) == ["full", "changed"]
+        for region in report[source].values():
+            assert {"n", "mse", "psnr", "ssim"} <= set(region)
+    full, copy = report["generated"]["full"], report["copy_current_frame"]["full"]
+    assert full["n"] == 5 and full["mse"] > 0 and 0 < full["psnr"] < 100 and -1 <= full["ssim"] <= 1
+    assert full["psnr"] == pytest.approx(10 * np.log10(255**2 / full["mse"]))  # PSNR of the mean MSE
     # Two steps of training are far from copying the frame; 7 steps ahead the copy is structurally close.
-    assert copy["n"] == 5 and copy["ssim"] > 0.5 and copy["mse"] < scores["mse"]
+    assert copy["n"] == 5 and copy["ssim"] > 0.5 and copy["mse"] < full["mse"]
+    changed = report["copy_current_frame"]["changed"]
+    assert 0 < changed["n"] <= 5 and changed["mse"] > copy["mse"]  # copying is worst exactly where things move
+    assert report["generated"]["changed"]["n"] == changed["n"]  # the same frames
     assert report["settings"]["use_progress"] is False and report["settings"]["text_guidance"] == 3
     with pytest.raises(SystemExit, match="needs --goalgen"):
         main(["eval", "--goal-images", "--data", str(data)])
+
+
+def test_goal_images_name_split_when_the_held_out_side_is_empty(data: Path, tmp_path: Path) -> None:
+    """A folder whose episodes all hash to the train side: the default --split heldout has nothing."""
+    small = tmp_path / "small"
+    small.mkdir()
+    for path, meta in select_episodes(data).episodes:
+        if not is_held_out(meta.id, 0.1):
+            shutil.copy(path, small / path.name)
+    assert any(small.iterdir())
+    with pytest.raises(SystemExit, match=r"heldout.*--split all"):
+        main(["eval", "--goal-images", "--goalgen", "default", "--data", str(small), "--quiet"])
+
+
+def test_goal_images_of_the_shipped_default(data: Path, capsys: pytest.CaptureFixture) -> None:
+    """`--goalgen default` (offered by --help) is the shipped checkpoint here too; text output names
+    what each PSNR averages."""
+    assert main(["eval", "--goal-images", "--goalgen", "default", "--data", str(data), "--split", "all",
+                 "--samples", "2", "--quiet"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "generated, changed region" in out and "of the mean MSE" in out and "mean of each frame's PSNR" in out
 
 
 def test_training_uses_every_episode_when_all_fall_on_the_held_out_side(data: Path) -> None:

@@ -64,8 +64,8 @@ def test_shipped_models_load_and_act() -> None:
 def test_rollout_without_checkpoints_uses_the_shipped_ones(tmp_path: Path, capsys) -> None:
     out = tmp_path / "rollout.rrd"
     assert main(["rollout", "--task", "open_drawer", "--variant", "A", "--max-steps", "4", "--save", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "shipped default checkpoints" in printed and "goal images generated" in printed
+    printed = capsys.readouterr()
+    assert "shipped default checkpoints" in printed.err and "goal images generated" in printed.out
     verify_rrd(out)
     assert len(rrd_rows(out, "/camera/static", "EncodedImage:blob")) == 4
 

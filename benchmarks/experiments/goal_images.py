@@ -42,7 +42,7 @@ def main() -> None:
     reading = []
     for where, rows in (("held-out A-C", held), ("D", on_d)):
         for metric in ("psnr", "ssim"):
-            values = {k: tables.mean_sd([e["scores"][metric] for e in rows[k]])[0] for k in PAPER}
+            values = {k: tables.mean_sd([tables.full_frame(e)[metric] for e in rows[k]])[0] for k in PAPER}
             reading.append(f"{metric.upper()} on {where}: {tables.ordering(values, list(PAPER), digits=3)}")
         reading.append(f"Paired on {where}, {tables.paired(rows, *PAPER)}.")
         reading.append(f"Against the reference on {where}: {tables.versus_copy(rows)}")

@@ -275,7 +275,7 @@ class Lab:
         """The reference a goal generator must beat: the current frame itself as the goal. `grmg eval
         --goal-images` scores it on exactly the frames it scores the generator on, so this reads it from
         that (cached) evaluation."""
-        return {"scores": self.goal_images(goalgen, data, split, seed)["copy_current_frame"]}
+        return {"generated": self.goal_images(goalgen, data, split, seed)["copy_current_frame"]}
 
     def goal_limits(self) -> str:
         """What limits a goal-image comparison at this scale, for the report."""

@@ -61,7 +61,9 @@ def main() -> None:
                                            tables.goal_rows(goals[where])).replace("# ", "## ", 1))
         sections.append(tables.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):
-            values = {k: tables.mean_sd([e["scores"][metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)}
+            values = {
+                k: tables.mean_sd([tables.full_frame(e)[metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)
+            }
             order = tables.ordering(values, [WITH, WITHOUT], digits=3, whose=CLAIM)
             reading.append(f"- Goal {metric.upper()}, {where}: {order}")
         reading.append(f"- Paired, {where}: {tables.paired(goals[where], WITH, WITHOUT)}.")

@@ -72,13 +72,18 @@ GOAL_LIMITS = (
 )
 
 
+def full_frame(report: dict) -> dict:
+    """The full-frame scores of a `grmg eval --goal-images` report (the paper's Table II metrics)."""
+    return report["generated"]["full"]
+
+
 def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
     """MSE, PSNR and SSIM, each the mean ± sd over seeds (the value alone for one seed)."""
     out = []
     for label, evals in rows.items():
         cells = []
         for metric, fmt in (("mse", "{:.1f}"), ("psnr", "{:.2f}"), ("ssim", "{:.3f}")):
-            m, sd = mean_sd([e["scores"][metric] for e in evals])
+            m, sd = mean_sd([full_frame(e)[metric] for e in evals])
             cells.append(f"{fmt.format(m)} ± {fmt.format(sd)}" if len(evals) > 1 else fmt.format(m))
         out.append([label, *cells])
     return out
@@ -92,14 +97,14 @@ def paired(rows: dict[str, list[dict]], a: str, b: str) -> str:
     these say more than the spread of either row, which also carries how the seeds' data differ."""
     def diffs(metric: str, fmt: str) -> str:
         pairs = zip(rows[a], rows[b], strict=True)
-        return ", ".join(fmt.format(x["scores"][metric] - y["scores"][metric]) for x, y in pairs)
+        return ", ".join(fmt.format(full_frame(x)[metric] - full_frame(y)[metric]) for x, y in pairs)
     return f"per seed, {a} minus {b}: PSNR {diffs('psnr', '{:+.2f}')} dB, SSIM {diffs('ssim', '{:+.3f}')}"
 
 
 def versus_copy(rows: dict[str, list[dict]]) -> str:
     """How each generator's PSNR and SSIM compare with copying the current frame (the `COPY` row)."""
     def mean(label: str, metric: str) -> float:
-        return statistics.fmean(e["scores"][metric] for e in rows[label])
+        return statistics.fmean(full_frame(e)[metric] for e in rows[label])
 
     parts = []
     for label in (k for k in rows if k != COPY):

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import sys
+
+from grmg.goalgen.config import TIMESTEP_SPACINGS
 
 
 def add_goalgen_options(g: argparse._ArgumentGroup) -> None:
@@ -13,14 +16,21 @@ def add_goalgen_options(g: argparse._ArgumentGroup) -> None:
         "nor --goalgen is given); not needed by a --no-goal-image policy",
     )
     g.add_argument("--sampler", choices=["ddim", "dpm"], help="override the goal generator's sampler")
-    g.add_argument("--sample-steps", type=int, help="override the goal generator's number of sampling steps")
+    g.add_argument(
+        "--sample-steps", type=int, help="override the goal generator's denoiser evaluations per goal (sampler steps)"
+    )
+    g.add_argument(
+        "--timestep-spacing",
+        choices=list(TIMESTEP_SPACINGS),
+        help="override where the sampler steps sit on the training timesteps ('trailing' starts at pure noise)",
+    )
     g.add_argument("--text-guidance", type=float, help="override the goal generator's text guidance scale")
     g.add_argument("--image-guidance", type=float, help="override the goal generator's image guidance scale")
 
 
 def sampling_overrides(args: argparse.Namespace) -> dict:
     """The sampler flags given, as ``GoalGenerator.from_checkpoint`` overrides."""
-    names = ("sampler", "sample_steps", "text_guidance", "image_guidance")
+    names = ("sampler", "sample_steps", "timestep_spacing", "text_guidance", "image_guidance")
     return {k: getattr(args, k) for k in names if getattr(args, k) is not None}
 
 
@@ -59,7 +69,8 @@ def agent_factory(args: argparse.Namespace, command: str):
     policy, goalgen = args.policy, args.goalgen
     if not policy:
         policy, goalgen = "default", goalgen or "default"
-        print(f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)")
+        print(f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)",
+              file=sys.stderr)  # a notice: stdout may be a JSON report
     settings = GRMGSettings(
         regenerate_every=args.regenerate_every,
         temporal_ensemble=args.ensemble,

@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from grmg.commands.agent_options import add_agent_options, add_goalgen_options, agent_factory, sampling_overrides
+
+if TYPE_CHECKING:
+    from grmg.evaluation.goal_eval import GoalEvalReport
 
 
 def _make_agent_factory(args: argparse.Namespace):
@@ -81,31 +85,31 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _cmd_goal_images(args: argparse.Namespace) -> int:
     if not args.goalgen or not args.data:
-        raise SystemExit("grmg eval --goal-images needs --goalgen CKPT and --data DIR")
-    from grmg.evaluation.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
+        raise SystemExit("grmg eval --goal-images needs --goalgen CKPT (or 'default') and --data DIR")
+    from grmg.evaluation.goal_eval import GoalEvalSettings, evaluate_goal_images
     from grmg.goalgen import GoalGenerator
+    from grmg.pretrained import resolve
 
     try:
-        generator = GoalGenerator.from_checkpoint(args.goalgen, **sampling_overrides(args))
+        generator = GoalGenerator.from_checkpoint(resolve(args.goalgen, "goalgen"), **sampling_overrides(args))
         settings = GoalEvalSettings(samples=args.samples, split=args.split, seed=args.seed)
-        scores = evaluate_goal_images(generator, args.data, settings, progress=not args.quiet)
-        baseline = evaluate_goal_images(CopyCurrentFrame(generator.config), args.data, settings, progress=False)
+        report = evaluate_goal_images(generator, args.data, settings, progress=not args.quiet)
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"grmg eval --goal-images: {e}") from None
-    data = {
-        "scores": scores.to_json(),
-        "copy_current_frame": baseline.to_json(),
+    c = generator.config
+    data = report.to_json() | {
         "settings": {
             "goalgen": str(args.goalgen),
             "data": str(args.data),
             "split": args.split,
             "samples": args.samples,
             "seed": args.seed,
-            "sampler": generator.config.sampler,
-            "sample_steps": generator.config.sample_steps,
-            "text_guidance": generator.config.text_guidance,
-            "image_guidance": generator.config.image_guidance,
-            "use_progress": generator.config.use_progress,
+            "sampler": c.sampler,
+            "sample_steps": c.sample_steps,
+            "timestep_spacing": c.timestep_spacing,
+            "text_guidance": c.text_guidance,
+            "image_guidance": c.image_guidance,
+            "use_progress": c.use_progress,
         },
     }
     if args.out:
@@ -113,9 +117,25 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=1))
     else:
-        for what, s in (("generated", scores), ("copy of the current frame", baseline)):
-            print(f"{s.n} goal images ({args.split}), {what}: MSE {s.mse:.1f}  PSNR {s.psnr:.2f} dB  SSIM {s.ssim:.3f}")
+        print(goal_image_table(report, args.split))
     return 0
+
+
+def goal_image_table(report: GoalEvalReport, split: str) -> str:
+    """The text report: one row per goal source and region, with what each PSNR column averages."""
+    rows = [f"{'goal images (' + split + ' episodes)':42} frames   MSE     PSNR*   PSNR**  SSIM   region share"]
+    for name, scores in (("generated", report.generated), ("copy of the current frame", report.copy_current_frame)):
+        for region, s in (("full frame", scores.full), ("changed region", scores.changed)):
+            label = f"{name}, {region}"
+            if s.n == 0:
+                rows.append(f"{label:42} {0:6}   (no frame where the true goal differs from the current one)")
+                continue
+            rows.append(f"{label:42} {s.n:6}  {s.mse:6.1f}  {s.psnr:6.2f}  {s.psnr_per_frame_mean:6.2f}  "
+                        f"{s.ssim:5.3f}  {s.pixel_fraction:5.3f}")  # fmt: skip
+    rows.append("PSNR* (dB): of the mean MSE over the frames; PSNR** (dB): mean of each frame's PSNR (a frame "
+                "reproduced exactly counts as 100 dB). Changed region: pixels where any channel of the true goal "
+                "differs from the current frame by more than 25 of 255, dilated by 5x5; frames with none are left out.")
+    return "\n".join(rows)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -149,9 +169,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_agent_options(p, goalgen_options=False)
     g = p.add_argument_group("goal images (the paper's Table II)")
-    g.add_argument("--goal-images", action="store_true", help="score a goal generator instead of running chains")
+    g.add_argument(
+        "--goal-images",
+        action="store_true",
+        help="score a goal generator instead of running chains: MSE, PSNR, SSIM on the full frame and on the region "
+        "that changes, next to copying the current frame",
+    )
     add_goalgen_options(g)  # --goalgen and the sampler overrides: also the GR-MG agent's
     g.add_argument("--data", help="recordings folder whose held-out episodes supply the true goal frames")
     g.add_argument("--samples", type=int, default=200, help="frames to generate goals for (default 200)")
-    g.add_argument("--split", default="heldout", choices=["heldout", "train", "all"], help="which episodes")
+    g.add_argument(
+        "--split",
+        default="heldout",
+        choices=["heldout", "train", "all"],
+        help="which episodes of --data (default heldout: the side of the id-hash split training left out; all for a "
+        "folder of fresh episodes)",
+    )
     p.set_defaults(func=_cmd_eval)

@@ -4,32 +4,23 @@ Samples are frames of held-out episodes (the id-hash split the trainer held out)
 the set so the score is the same on every run; each is generated from the current static frame,
 the instruction and the true progress (the middle of its bin, which floors back to the bin), and
 compared with the real frame ``N`` steps later, ``N`` the low end of the model's goal offset.
+
+The same frames are also scored for the trivial generator that returns the current frame unchanged:
+N steps ahead most pixels have not moved, so copying sets the bar a generator has to clear on the
+full frame, and fails exactly on the changed region, where a goal image says something.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection
-from grmg.evaluation.goal_metrics import GoalImageScores, score
-from grmg.goalgen.config import GoalGenConfig
+from grmg.datasets import WITH_TEXT, GoalGenDataConfig, GoalGenDataset, Selection, select_episodes
+from grmg.evaluation.goal_metrics import RegionScores, score
 from grmg.goalgen.generator import GoalGenerator
-
-
-class CopyCurrentFrame:
-    """The trivial goal generator: the goal is the current frame, unchanged. N steps ahead most pixels
-    have not moved, so this sets the bar a generator has to clear before its goals say anything (and
-    mean PSNR flatters it: frames where the arm stood still score near-infinite dB)."""
-
-    def __init__(self, config: GoalGenConfig) -> None:
-        self.config = config  # the resolution and goal offset to evaluate at
-
-    def generate(self, image: np.ndarray, instruction: object, progress: object, seed: int | None = None) -> np.ndarray:
-        return image.copy()
 
 
 @dataclass(frozen=True)
@@ -42,25 +33,52 @@ class GoalEvalSettings:
     variants: tuple[str, ...] | None = None
 
 
+@dataclass(frozen=True)
+class GoalEvalReport:
+    generated: RegionScores
+    copy_current_frame: RegionScores
+
+    def to_json(self) -> dict:
+        return {"generated": self.generated.to_json(), "copy_current_frame": self.copy_current_frame.to_json()}
+
+
+def _empty_split_error(data: str | Path, selection: Selection) -> ValueError:
+    """Names the split, and says whether another split has episodes (a small folder's handful of
+    episodes can all hash to one side)."""
+    with_text = replace(selection, split="all", annotations=WITH_TEXT)
+    n = len(select_episodes(data, with_text).episodes)
+    if selection.split != "all" and n:
+        return ValueError(
+            f"{data}: none of its {n} episodes with text is on the {selection.split!r} side of the split "
+            f"(holdout {selection.holdout}); use --split all (or the other side) for a folder this small"
+        )
+    return ValueError(f"{data}: no episodes with text to evaluate goal images on (split {selection.split!r})")
+
+
 def evaluate_goal_images(
-    generator: GoalGenerator | CopyCurrentFrame,
+    generator: GoalGenerator,
     data: str | Path,
     settings: GoalEvalSettings = GoalEvalSettings(),
     progress: bool = True,
-) -> GoalImageScores:
+) -> GoalEvalReport:
     cfg = generator.config
     offset = cfg.goal_offset[0]
     selection = Selection(split=settings.split, holdout=settings.holdout, variants=settings.variants)
     dataset = GoalGenDataset.from_folder(data, selection, GoalGenDataConfig(cfg.image_size, (offset, offset)))
     if len(dataset) == 0:
-        raise ValueError(f"{data}: no {settings.split} episodes with text to evaluate goal images on")
+        raise _empty_split_error(data, selection)
     picks = np.linspace(0, len(dataset) - 1, min(settings.samples, len(dataset))).round().astype(int)
-    generated, truth = [], []
+    generated, truth, current = [], [], []
     batches = range(0, len(picks), settings.batch_size)
     for k, start in enumerate(tqdm(batches, desc="goal images", unit="batch", disable=not progress)):
         samples = [dataset[int(i)] for i in picks[start : start + settings.batch_size]]
-        current = np.stack([s["image"].transpose(1, 2, 0) for s in samples])
+        now = np.stack([s["image"].transpose(1, 2, 0) for s in samples])
         prog = [(s["progress_bin"] + 0.5) / 10 for s in samples]
-        generated.append(generator.generate(current, [s["instruction"] for s in samples], prog, seed=settings.seed + k))
+        generated.append(generator.generate(now, [s["instruction"] for s in samples], prog, seed=settings.seed + k))
         truth.append(np.stack([s["goal"].transpose(1, 2, 0) for s in samples]))
-    return score(np.concatenate(generated), np.concatenate(truth))
+        current.append(now)
+    truth_all, current_all = np.concatenate(truth), np.concatenate(current)
+    return GoalEvalReport(
+        generated=score(np.concatenate(generated), truth_all, current_all),
+        copy_current_frame=score(current_all, truth_all, current_all),
+    )

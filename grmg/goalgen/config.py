@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, fields, replace
 
+TIMESTEP_SPACINGS = ("leading", "linspace", "trailing")
+
 
 @dataclass(frozen=True)
 class GoalGenConfig:
@@ -23,7 +25,7 @@ class GoalGenConfig:
     attention_head_dim: int = 16
     norm_num_groups: int = 8
     text_dim: int = 384  # all-MiniLM-L6-v2 token embeddings
-    # Diffusion (DESIGN.md, "Goal generator"): DDPM training, a fast multistep sampler at inference.
+    # Diffusion: DDPM training, a fast multistep sampler at inference.
     train_timesteps: int = 1000
     # What is diffused and what the UNet outputs. "image": the goal itself, "change": (goal - current) / 2,
     # which is zero wherever the scene does not move in the N steps, so a model that has learnt nothing yet
@@ -39,7 +41,15 @@ class GoalGenConfig:
     # near-pure-noise step is divided by sqrt(alpha_bar) ~ 0 and saturates: on a 250-step cpu
     # checkpoint unclipped DPM-Solver gave PSNR 6.9 dB, clipped DDIM 15.3 dB on the same samples.
     sampler: str = "ddim"
-    sample_steps: int = 10  # DPM-Solver++ (2M) steps; the closed loop pays this per regenerated goal
+    # Denoiser evaluations per goal (one batched forward each, whatever the guidance): the closed loop
+    # pays this per regenerated goal.
+    sample_steps: int = 10
+    # Where the steps sit on the 1000 training timesteps (diffusers' names). "trailing" starts at the
+    # last timestep, where the initial noise really is pure noise; DDIM's "leading" starts at 1000 -
+    # 1000 / steps and, at one step, evaluates the pure noise at timestep 0. None: each scheduler's own
+    # default (DDIM "leading", DPM-Solver++ "linspace"), what checkpoints written before this field use.
+    timestep_spacing: str | None = None
+    # Guidance 1.0 / 1.0 is the plain conditional model: one forward per step instead of three.
     text_guidance: float = 7.5
     image_guidance: float = 2.5
     # Classifier-free dropout, as InstructPix2Pix: text only, image only, both.
@@ -56,6 +66,12 @@ class GoalGenConfig:
             raise ValueError(f"attention_levels {self.attention_levels} out of range")
         if self.sampler not in ("dpm", "ddim"):
             raise ValueError(f"sampler must be 'dpm' or 'ddim'; got {self.sampler!r}")
+        if self.sample_steps < 1:
+            raise ValueError(f"sample_steps must be at least 1; got {self.sample_steps}")
+        if self.timestep_spacing not in (None, *TIMESTEP_SPACINGS):
+            raise ValueError(
+                f"timestep_spacing must be one of {TIMESTEP_SPACINGS} or null; got {self.timestep_spacing!r}"
+            )
         if self.target not in ("image", "change"):
             raise ValueError(f"target must be 'image' or 'change'; got {self.target!r}")
         if self.prediction not in ("epsilon", "sample"):

@@ -3,7 +3,9 @@
 It owns what inference needs besides the weights: prompt construction with the progress sentence
 (or without it, for the ablation), the frozen text encoder, resizing to the model's resolution,
 and the sampler settings. Batched: one call generates goals for many (image, instruction, progress)
-triples in one pass of the sampler.
+triples in one pass of the sampler. Built for a closed loop on one CPU thread: inference mode, the
+UNet in channels-last layout (about 10% faster on CPU), the empty prompt's encoding kept on the
+device, the scheduler built once (grmg.goalgen.sampling).
 """
 
 from __future__ import annotations
@@ -17,13 +19,14 @@ import torch
 
 from grmg.checkpoint import load_model_checkpoint
 from grmg.goalgen.config import GoalGenConfig
-from grmg.goalgen.model import GoalDiffusion, sample_goals, to_uint8, to_unit
+from grmg.goalgen.model import GoalDiffusion, to_uint8, to_unit
+from grmg.goalgen.sampling import GoalSampler
 from grmg.images import resize_square
 from grmg.progress import bin_of_progress, progress_prompt
 from grmg.text import get_text_encoder
 
 TASK_NAME = "goalgen"  # the checkpoint's "task" field
-INFERENCE_FIELDS = frozenset({"sampler", "sample_steps", "text_guidance", "image_guidance"})
+INFERENCE_FIELDS = frozenset({"sampler", "sample_steps", "timestep_spacing", "text_guidance", "image_guidance"})
 
 
 class GoalGenerator:
@@ -32,21 +35,24 @@ class GoalGenerator:
         cls, path: str | Path, device: str | torch.device | None = None, **sampling: object
     ) -> GoalGenerator:
         """A checkpoint folder, or a run folder (its newest checkpoint); EMA weights, never pickle.
-        ``sampling`` overrides the inference settings saved with the model (sampler, sample_steps,
-        text_guidance, image_guidance), e.g. for a faster closed loop."""
+        ``sampling`` overrides the inference settings saved with the model (INFERENCE_FIELDS), e.g.
+        for a faster closed loop."""
         unknown = sorted(set(sampling) - INFERENCE_FIELDS)
         if unknown:
             raise ValueError(f"only {sorted(INFERENCE_FIELDS)} can be overridden at load time; got {unknown}")
         config, state = load_model_checkpoint(path, TASK_NAME, "a goal generator")
         model = GoalDiffusion(replace(GoalGenConfig.from_json(config["model"]), **sampling))
         model.load_state_dict(state)
-        return cls(model, device)
+        return cls(model.to(memory_format=torch.channels_last), device)
 
     def __init__(self, model: GoalDiffusion, device: str | torch.device | None = None) -> None:
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.model = model.to(self.device).eval()
         self.config = model.config
         self.text = get_text_encoder(self.device)
+        null = self.text.encode([""])
+        self._null = null.tokens.to(self.device), null.mask.to(self.device)
+        self._sample = GoalSampler(self.model)
 
     def prompts(self, instructions: Sequence[str], progress: Sequence[float]) -> list[str]:
         """Progress in [0, 1] is floored to its bin (DESIGN.md); ignored by a no-progress model."""
@@ -60,7 +66,6 @@ class GoalGenerator:
         instruction: str | Sequence[str],
         progress: float | Sequence[float] = 0.0,
         seed: int | None = None,
-        steps: int | None = None,
     ) -> np.ndarray:
         """RGB uint8 (H, W, 3) or (B, H, W, 3) square images -> goal images of the same layout at the
         model's resolution. A single instruction/progress applies to the whole batch."""
@@ -76,17 +81,8 @@ class GoalGenerator:
         size = self.config.image_size
         small = np.stack([resize_square(im, size) for im in images])
         x = to_unit(torch.from_numpy(small).permute(0, 3, 1, 2)).to(self.device)
-        text, null = self.text.encode(self.prompts(instructions, prog)), self.text.encode([""])
+        text = self.text.encode(self.prompts(instructions, prog))
         gen = torch.Generator().manual_seed(seed) if seed is not None else None
-        out = sample_goals(
-            self.model,
-            x,
-            text.tokens.to(self.device),
-            text.mask.to(self.device),
-            null.tokens.to(self.device),
-            null.mask.to(self.device),
-            generator=gen,
-            steps=steps,
-        )
+        out = self._sample(x, text.tokens.to(self.device), text.mask.to(self.device), *self._null, generator=gen)
         goals = to_uint8(out).permute(0, 2, 3, 1).cpu().numpy()
         return goals[0] if single else goals

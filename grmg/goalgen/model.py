@@ -2,18 +2,16 @@
 
 The UNet sees the noisy goal image concatenated channel-wise with the current static image and
 cross-attends to the prompt's token embeddings. Training is DDPM with InstructPix2Pix's
-classifier-free dropout (text only, image only, both); sampling combines the three predictions with
-separate text and image guidance scales, batched into one forward pass. What is diffused (the goal or
-its change from the current frame) and what the UNet predicts (noise or the clean target) are
-config choices (GoalGenConfig.target / prediction); guidance is the same linear combination in
-either prediction space because, for a given noisy input, noise and clean estimates are affine in
-each other with weights summing to one.
+classifier-free dropout (text only, image only, both), which is what lets sampling
+(grmg.goalgen.sampling) guide by text and image separately. What is diffused (the goal or its change
+from the current frame) and what the UNet predicts (noise or the clean target) are config choices
+(GoalGenConfig.target / prediction).
 """
 
 from __future__ import annotations
 
 import torch
-from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler, UNet2DConditionModel
+from diffusers import DDPMScheduler, UNet2DConditionModel
 from torch import nn
 from torch.nn import functional as F
 
@@ -71,7 +69,8 @@ def from_target(x: torch.Tensor, image: torch.Tensor, config: GoalGenConfig) -> 
     return (image + 2 * x if config.target == "change" else x).clamp(-1, 1)
 
 
-def _schedule(config: GoalGenConfig) -> dict:
+def diffusion_schedule(config: GoalGenConfig) -> dict:
+    """The noise schedule that training and every inference scheduler share."""
     return {
         "num_train_timesteps": config.train_timesteps,
         "beta_schedule": config.beta_schedule,
@@ -80,16 +79,7 @@ def _schedule(config: GoalGenConfig) -> dict:
 
 
 def noise_scheduler(config: GoalGenConfig) -> DDPMScheduler:
-    return DDPMScheduler(**_schedule(config))
-
-
-def sampler(config: GoalGenConfig) -> DPMSolverMultistepScheduler | DDIMScheduler:
-    """A fresh inference scheduler (multistep solvers keep state between steps, so never share one),
-    keeping the predicted clean target inside [-1, 1] (see GoalGenConfig.sampler)."""
-    common = _schedule(config)
-    if config.sampler == "dpm":
-        return DPMSolverMultistepScheduler(**common, thresholding=True, sample_max_value=1.0)
-    return DDIMScheduler(**common, clip_sample=True, clip_sample_range=1.0)
+    return DDPMScheduler(**diffusion_schedule(config))
 
 
 def dropout_masks(batch: int, config: GoalGenConfig, generator: torch.Generator | None) -> tuple[torch.Tensor, ...]:
@@ -127,39 +117,3 @@ def diffusion_loss(
     t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(device)
     noisy = scheduler.add_noise(target, noise, t)
     return F.mse_loss(model(noisy, t, cond, tokens, mask), noise if config.prediction == "epsilon" else target)
-
-
-@torch.no_grad()
-def sample_goals(
-    model: GoalDiffusion,
-    image: torch.Tensor,
-    text_tokens: torch.Tensor,
-    text_mask: torch.Tensor,
-    null_tokens: torch.Tensor,
-    null_mask: torch.Tensor,
-    generator: torch.Generator | None = None,
-    steps: int | None = None,
-    text_guidance: float | None = None,
-    image_guidance: float | None = None,
-) -> torch.Tensor:
-    """Goal images in [-1, 1] for current images in [-1, 1], with dual classifier-free guidance on the
-    model's output (noise or clean target):
-    e = e(-, -) + s_img (e(img, -) - e(-, -)) + s_txt (e(img, txt) - e(img, -))."""
-    cfg = model.config
-    steps = steps or cfg.sample_steps
-    s_txt = cfg.text_guidance if text_guidance is None else text_guidance
-    s_img = cfg.image_guidance if image_guidance is None else image_guidance
-    b, device = image.shape[0], image.device
-    sched = sampler(cfg)
-    sched.set_timesteps(steps, device=device)
-    x = torch.randn(image.shape, generator=generator).to(device) * sched.init_noise_sigma
-    null_t, null_m = null_tokens.expand_as(text_tokens), null_mask.expand_as(text_mask)
-    cond = torch.cat([image, image, torch.zeros_like(image)])
-    tokens = torch.cat([text_tokens, null_t, null_t])
-    mask = torch.cat([text_mask, null_m, null_m])
-    for t in sched.timesteps:
-        inp = sched.scale_model_input(x, t).repeat(3, 1, 1, 1)
-        e_full, e_img, e_none = model(inp, t.expand(3 * b), cond, tokens, mask).chunk(3)
-        guided = e_none + s_img * (e_img - e_none) + s_txt * (e_full - e_img)
-        x = sched.step(guided, t, x, generator=generator).prev_sample
-    return from_target(x, image, cfg)
