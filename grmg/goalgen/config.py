@@ -94,16 +94,27 @@ class GoalGenConfig:
         return json.dumps(self.to_json(), indent=1)
 
 
-_PARAMETERISATION = {"target": "change", "prediction": "sample"}
+# The named configs' parameterisation and sampling: the clean change predicted directly, and one DDIM
+# step from pure noise at light text guidance, which returns the model's estimate of the mean goal.
+# On fresh episodes of the held-out variant D that scored best on the changed region of every
+# setting of 1-4 steps tried, at ~1/15 of the cost of 10 steps at 7.5 / 2.5
+# (benchmarks/results/goalgen_sampling_quality_D.md, goalgen_sampling_speed.md).
+_NAMED = {
+    "target": "change",
+    "prediction": "sample",
+    "sample_steps": 1,
+    "timestep_spacing": "trailing",
+    "text_guidance": 1.5,
+    "image_guidance": 1.0,
+}
 CONFIGS: dict[str, GoalGenConfig] = {
     "tiny": GoalGenConfig(
-        image_size=16, block_out_channels=(16, 32), attention_levels=(1,), attention_head_dim=8, sample_steps=4,
-        **_PARAMETERISATION,
+        image_size=16, block_out_channels=(16, 32), attention_levels=(1,), attention_head_dim=8, **_NAMED
     ),
-    "cpu": GoalGenConfig(**_PARAMETERISATION),
+    "cpu": GoalGenConfig(**_NAMED),
     "gpu": GoalGenConfig(
         image_size=128, block_out_channels=(64, 128, 256, 256), attention_levels=(1, 2, 3), layers_per_block=2,
-        attention_head_dim=32, norm_num_groups=32, **_PARAMETERISATION,
+        attention_head_dim=32, norm_num_groups=32, **_NAMED,
     ),
 }
 
