@@ -80,11 +80,13 @@ def main() -> None:
     headers = ["setting", "UNet layout", "forwards x batch", "wall s/goal", "CPU s/goal", "wall / baseline",
                "CPU / baseline"]  # fmt: skip
     title = f"Goal generator seconds per goal, one thread, 64 px, median of {args.rounds} interleaved calls"
+    shared = max(load_before[0], load_after[0]) > (os.cpu_count() or 1)  # the 1-minute averages
     note = (
         f"Load average (1, 5, 15 min) {', '.join(f'{x:.1f}' for x in load_before)} before and "
-        f"{', '.join(f'{x:.1f}' for x in load_after)} after, on {os.cpu_count()} cores: wall times are pessimistic; "
-        f"the thread's CPU time is close to what an unshared core takes. Baseline: {BASELINE.name} (the setting "
-        f"shipped before few-step sampling), measured in the same rounds."
+        f"{', '.join(f'{x:.1f}' for x in load_after)} after, on {os.cpu_count()} cores"
+        + (": the cores were shared, so wall times are pessimistic; " if shared else "; ")
+        + "the thread's CPU time is close to what an unshared core takes. Baseline: "
+        f"{BASELINE.name} (the setting shipped before few-step sampling), measured in the same rounds."
     )
     save(args.out, markdown_table(title, headers, table) + "\n" + note,
          {"settings": settings(args), "load_before": load_before, "load_after": load_after, "rows": rows})  # fmt: skip
