@@ -4,7 +4,12 @@ Each expert episode is one task from a random reset (``grmg.sim.demos.demonstrat
 tasks that make it feasible (stacking before unstacking, opening the drawer before placing) run
 first and are *not* recorded, so an episode always shows exactly the task its instruction names.
 A play episode is the expert chaining several random feasible tasks (``grmg.sim.play.play``) with
-no instruction. Recorded frames are the observation before each action, with the action taken from
+no instruction. A *chain* episode set (``chains=True``) is what the evaluation asks of an agent:
+from a reset the expert does a CALVIN-style chain of feasible tasks (``sample_chain``), and each
+task is written as its own labelled episode (source ``play``) that starts where the previous one
+ended, so training sees the mid-chain start states that evaluation chains reach.
+
+Recorded frames are the observation before each action, with the action taken from
 it, plus one last frame: the state that the success predicate accepted, with a hold-still action
 (zero deltas, the gripper as last commanded), so the goal state is in the episode.
 
@@ -37,9 +42,10 @@ from grmg.episodes import EpisodeMeta, EpisodeWriter, new_episode_id
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, Observation, TabletopEnv
+from grmg.sim.expert import ExpertAgent
 from grmg.sim.play import play
-from grmg.sim.runner import DEFAULT_MAX_STEPS
-from grmg.sim.tasks import TASKS
+from grmg.sim.runner import DEFAULT_MAX_STEPS, run_subtask
+from grmg.sim.tasks import TASKS, facts_from_world, sample_chain
 from grmg.sim.variants import TRAIN_VARIANTS, VARIANTS
 
 ATTEMPTS_PER_EPISODE = 20  # seeds tried for one episode before giving up on its task and variant
@@ -60,6 +66,8 @@ class GenerateConfig:
     annotation: str | None = None  # None: no_action for the hand, no_text for play, full otherwise
     play: bool = False
     play_tasks: int = 6  # tasks chained in one play episode
+    chains: bool = False  # each episode index is a chain of ``chain_length`` tasks, one episode per task
+    chain_length: int = 5
     embodiment: str = "arm"
     seed: int = 0
     image_size: int = 128
@@ -84,6 +92,12 @@ class GenerateConfig:
         if self.embodiment not in EMBODIMENT_ANNOTATIONS:
             choices = ", ".join(EMBODIMENT_ANNOTATIONS)
             raise ValueError(f"unknown embodiment {self.embodiment!r}; choose one of {choices}")
+        if self.chains and (self.play or self.embodiment == "hand"):
+            raise ValueError("--chains records labelled arm episodes: it does not combine with --play or the hand")
+        if self.chains and self.chain_length < 1:
+            raise ValueError(f"--chain-length must be at least 1; got {self.chain_length}")
+        if self.chains and self.tasks != tuple(TASKS):
+            raise ValueError("--tasks does not apply to --chains: chains draw whatever tasks are feasible")
         if self.play and self.embodiment == "hand":
             raise ValueError("--play records no text and the hand records no actions: an episode with neither")
         annotation = self.annotation or ("no_text" if self.play else EMBODIMENT_ANNOTATIONS[self.embodiment][0])
@@ -108,7 +122,7 @@ class EpisodePlan:
     """What episode ``index`` is, before it is simulated."""
 
     index: int
-    task: str  # "" for play
+    task: str  # "" for play and for chains (their tasks are drawn while simulating)
     variant: str
     seed: int
 
@@ -120,7 +134,7 @@ def episode_seed(base: int, index: int, attempt: int) -> int:
 
 def plan_episode(config: GenerateConfig, index: int, attempt: int = 0) -> EpisodePlan:
     seed = episode_seed(config.seed, index, attempt)
-    if config.play:
+    if config.play or config.chains:
         return EpisodePlan(index, "", config.variants[index % len(config.variants)], seed)
     n = len(config.tasks)
     variant = config.variants[(index % n + index // n) % len(config.variants)]
@@ -140,6 +154,7 @@ class Timing:
 class GenerateReport:
     episodes: int = 0
     frames: int = 0
+    done: int = 0  # episode indices finished: episodes, or chains with ``chains``
     failures_discarded: int = 0  # demonstrations that failed and were not written
     setups_infeasible: int = 0  # attempts skipped because the task could not be set up
     wall_s: float = 0.0
@@ -177,17 +192,18 @@ class _Recorder:
         self.last_gripper = float(action[6])
 
 
-def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan) -> EpisodeMeta:
+def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, position: int = 0) -> EpisodeMeta:
+    """``position``: the task's place in its chain, which picks a different phrasing per task."""
     if config.play or config.annotation == "no_text":
         instruction = ""
     else:
         phrasings = TASKS[plan.task].instructions
-        instruction = phrasings[plan.seed % len(phrasings)]
+        instruction = phrasings[(plan.seed + position) % len(phrasings)]
     return EpisodeMeta(
         id=new_episode_id(),
         annotation=config.annotation or "",
         embodiment=config.embodiment,
-        source="play" if config.play else "expert",
+        source="play" if config.play or config.chains else "expert",
         control_hz=env.config.control_hz,
         instruction=instruction,
         task=plan.task,
@@ -230,6 +246,36 @@ def _record(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report:
         raise
 
 
+def _record_chain(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport) -> bool:
+    """One chain from a reset, each successful task written as its own episode; the chain stops
+    at the first failed task (that attempt is discarded). True when at least one episode was written."""
+    env.reset(plan.seed)
+    chain = sample_chain(facts_from_world(env.world_state()), np.random.default_rng(plan.seed), config.chain_length)
+    agent = ExpertAgent(plan.seed)
+    written = 0
+    for position, task in enumerate(chain):
+        step_plan = dataclasses.replace(plan, task=task.name)
+        writer = EpisodeWriter(config.out, _meta(config, env, step_plan, position))
+        try:
+            recorder = _Recorder(env, writer, report.timing)
+            result = run_subtask(env, agent, task, max_steps=config.max_steps, on_step=recorder)
+            if not result.success:
+                writer.discard()
+                report.failures_discarded += 1
+                break
+            recorder.finish()
+            report.paths.append(writer.save(success=True))
+        except BaseException:
+            with contextlib.suppress(RuntimeError):
+                writer.discard()
+            writer.partial_path.unlink(missing_ok=True)
+            raise
+        report.frames += writer.frames
+        report.episodes += 1
+        written += 1
+    return written > 0
+
+
 def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None] | None = None) -> GenerateReport:
     """Write ``config.episodes`` episodes into ``config.out``; ``on_episode`` is called after each
     one (progress bars). Raises GenerationError when an episode finds no usable seed."""
@@ -244,13 +290,15 @@ def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None
                 if plan.variant not in envs:
                     env_config = EnvConfig(plan.variant, config.image_size, render=False, embodiment=config.embodiment)
                     envs[plan.variant] = TabletopEnv(env_config)
-                if _record(config, envs[plan.variant], plan, report):
+                record = _record_chain if config.chains else _record
+                if record(config, envs[plan.variant], plan, report):
                     break
             else:
                 raise GenerationError(
                     f"episode {index}: {plan.task or 'play'} on variant {plan.variant} ({config.embodiment}) "
                     f"gave no usable demonstration in {ATTEMPTS_PER_EPISODE} seeds"
                 )
+            report.done = index + 1
             report.wall_s = time.perf_counter() - started
             if on_episode is not None:
                 on_episode(report)

@@ -1,6 +1,7 @@
 """`grmg data generate`: real expert episodes written, read back with the episode reader, and checked
 field by field for every annotation, the hand, play, determinism and the command line's errors."""
 
+import itertools
 import os
 import signal
 import subprocess
@@ -97,6 +98,21 @@ def test_play_episodes_chain_tasks_without_labels(tmp_path):
     assert e.actions is not None and len(e) > 20
 
 
+def test_chain_episodes_are_labelled_tasks_that_start_where_the_last_ended(tmp_path):
+    config = GenerateConfig(out=tmp_path, episodes=1, chains=True, chain_length=3, variants=("B",), image_size=SIZE)
+    report = generate(config)
+    assert report.done == 1 and report.episodes == len(report.paths) == 3
+    episodes = [read_episode(p) for p in sorted(report.paths)]
+    for e in episodes:
+        m = e.meta
+        assert (m.annotation, m.source, m.variant, m.success) == ("full", "play", "B", True)
+        assert m.instruction in TASKS[m.task].instructions and e.actions is not None
+    for before, after in itertools.pairwise(episodes):
+        assert after.meta.task != before.meta.task  # a chain never repeats a task back to back
+        # the next task's first frame is the previous task's final (goal) state
+        np.testing.assert_allclose(after.states[0], before.states[-1], atol=1e-9)
+
+
 def test_failures_are_retried_or_kept_on_request(tmp_path):
     with pytest.raises(GenerationError, match="lift_red_block on variant A"):
         generate(GenerateConfig(tmp_path / "x", 1, tasks=("lift_red_block",), image_size=SIZE, max_steps=3))
@@ -122,6 +138,8 @@ def test_tasks_and_variants_cycle_evenly():
         (["--play", "--annotation", "full"], "--play episodes are unlabelled"),
         (["--play", "--embodiment", "hand"], "neither"),
         (["--play", "--tasks", "open_drawer"], "--tasks does not apply to --play"),
+        (["--chains", "--play"], "--chains records labelled arm episodes"),
+        (["--chains", "--tasks", "open_drawer"], "--tasks does not apply to --chains"),
         (["--episodes", "0"], "--episodes must be at least 1"),
     ],
 )

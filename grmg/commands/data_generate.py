@@ -17,6 +17,9 @@ demonstrations are retried with the next seed and not written, unless --keep-fai
   --annotation no_text    actions, no instruction
   --annotation no_action  images and instruction, no actions                         [hand: the only one]
   --play                  long unlabelled episodes, several tasks chained (no_text, source play)
+  --chains                N evaluation-style chains of --chain-length feasible tasks from a reset,
+                          each task written as its own labelled episode (full, source play) that
+                          starts where the previous task ended; a chain stops at a failed task
   --embodiment hand       a floating gripper with no arm doing the same tasks: the stand-in for
                           human videos, so it stores no actions
 
@@ -43,6 +46,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         annotation=args.annotation,
         play=args.play,
         play_tasks=args.play_tasks,
+        chains=args.chains,
+        chain_length=args.chain_length,
         embodiment=args.embodiment,
         seed=args.seed,
         image_size=args.image_size,
@@ -53,11 +58,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         config = config.resolved()
     except ValueError as e:
         raise SystemExit(f"grmg data generate: {e}") from None
-    bar = tqdm(total=config.episodes, desc=f"generate {config.embodiment} {config.annotation}", unit="episode")
+    unit = "chain" if config.chains else "episode"
+    bar = tqdm(total=config.episodes, desc=f"generate {config.embodiment} {config.annotation}", unit=unit)
 
     def progress(report) -> None:
-        bar.update(report.episodes - bar.n)
-        bar.set_postfix(frames=report.frames, failed=report.failures_discarded)
+        bar.update(report.done - bar.n)
+        bar.set_postfix(episodes=report.episodes, frames=report.frames, failed=report.failures_discarded)
 
     try:
         report = generate(config, on_episode=progress)
@@ -86,12 +92,16 @@ def register(data_sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="recordings folder to write into")
-    p.add_argument("--episodes", required=True, type=int, metavar="N", help="number of episodes to write")
+    p.add_argument(
+        "--episodes", required=True, type=int, metavar="N", help="number of episodes to write (of chains with --chains)"
+    )
     p.add_argument("--tasks", metavar="A,B,...", help="comma-separated task names (default: all; see `grmg tasks`)")
     p.add_argument("--variants", metavar="A,B,C", help="comma-separated scene variants (default: A,B,C, D held out)")
     p.add_argument("--annotation", choices=["full", "no_text", "no_action"], help="what each episode keeps (above)")
     p.add_argument("--play", action="store_true", help="unlabelled play episodes of several chained tasks")
     p.add_argument("--play-tasks", type=int, default=6, metavar="K", help="tasks per play episode (default 6)")
+    p.add_argument("--chains", action="store_true", help="evaluation-style chains, one labelled episode per task")
+    p.add_argument("--chain-length", type=int, default=5, metavar="K", help="tasks per chain (default 5)")
     p.add_argument("--embodiment", choices=["arm", "hand"], default="arm", help="robot body (default arm)")
     p.add_argument("--seed", type=int, default=0, help="base seed; the same seed gives the same episodes (default 0)")
     p.add_argument("--image-size", type=int, default=128, metavar="PX", help="camera image size (default 128)")
