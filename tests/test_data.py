@@ -24,6 +24,7 @@ from grmg.data import (
 )
 from grmg.episodes import EpisodeMeta, EpisodeWriter
 from grmg.progress import bin_of_progress, progress_bin, progress_prompt
+from grmg.train.sampler import PositionDataset
 
 SIZE = 16
 
@@ -125,7 +126,7 @@ def test_goal_offset_draws_are_in_range_and_repeatable(folder: Path) -> None:
 
 @pytest.mark.parametrize("cached", [False, True])
 def test_policy_windows_and_masks(folder: Path, tmp_path: Path, cached: bool) -> None:
-    cfg = PolicyDataConfig(image_size=8, history=5, chunk=3, future_offset=3, goal_range=(1, 25))
+    cfg = PolicyDataConfig(image_size=8, history=5, chunk=3, future_offset=3, goal_range=(1, 25), truncate=False)
     cache = tmp_path / "cache" if cached else None
     ds = PolicyDataset.from_folder(folder, config=cfg, cache_dir=cache)
     assert sorted({e.meta.id for e in ds.episodes}) == ["ep-a", "ep-b", "ep-c"]  # actions only
@@ -160,6 +161,36 @@ def test_policy_windows_and_masks(folder: Path, tmp_path: Path, cached: bool) ->
     assert 5 <= first["goal_frame"] <= 11 and grey(first["goal"]) == 8 * first["goal_frame"]
 
 
+def test_truncated_windows_anchor_the_goal_to_their_last_kept_step(folder: Path) -> None:
+    ds = PolicyDataset.from_folder(folder, config=PolicyDataConfig(image_size=8, history=5, chunk=3))
+    i = next(i for i in range(len(ds)) if ds.index[i].tolist() == [0, 2])  # ep-a, frames 2..6 of 12
+    kept_seen = set()
+    for draw in range(60):
+        np.random.seed(draw)
+        w = ds[i]
+        kept = int(w["step_mask"].sum())
+        kept_seen.add(kept)
+        assert w["step_mask"].tolist() == [t < kept for t in range(5)]
+        for key in ("progress_mask", "future_static_mask", "future_wrist_mask"):
+            assert not w[key][kept:].any(), key
+        assert not w["action_mask"][kept:].any() and w["action_mask"][:kept, 0].all()
+        assert 2 + kept <= w["goal_frame"] <= min(2 + kept - 1 + 25, 11)  # 1-25 after the last kept step
+    assert kept_seen == {1, 2, 3, 4, 5}
+
+
+def test_goal_offsets_change_from_epoch_to_epoch(folder: Path) -> None:
+    ds = PolicyDataset.from_folder(folder, config=PolicyDataConfig(image_size=8, history=2, chunk=2, truncate=False))
+    stream = PositionDataset(ds, seed=3)
+    n = len(ds)
+    goals = {}  # window -> goal frames served over 6 epochs
+    for position in range(6 * n):
+        sample = stream[position]
+        goals.setdefault((sample["episode"], sample["start"]), set()).add(sample["goal_frame"])
+    long_windows = [g for (eid, start), g in goals.items() if eid == "ep-a" and start < 5]
+    assert all(len(g) > 1 for g in long_windows)  # the same window met other goals in other epochs
+    assert [stream[p]["goal_frame"] for p in range(n)] == [stream[p]["goal_frame"] for p in range(n)]  # reproducible
+
+
 def test_policy_batches_collate(folder: Path) -> None:
     ds = PolicyDataset.from_folder(folder, config=PolicyDataConfig(image_size=8, history=4, chunk=2))
     batch = next(iter(DataLoader(ds, batch_size=4, shuffle=False)))
@@ -173,9 +204,14 @@ def test_cached_and_uncached_frames_agree(folder: Path, tmp_path: Path) -> None:
     plain = PolicyDataset.from_folder(folder, config=cfg)
     cached = PolicyDataset.from_folder(folder, config=cfg, cache_dir=tmp_path / "c")
     again = PolicyDataset.from_folder(folder, config=cfg, cache_dir=tmp_path / "c")  # reads the existing entries
+    def item(ds: PolicyDataset, i: int) -> dict:
+        np.random.seed(i)  # the goal and the truncation are drawn per access
+        return ds[i]
+
     for i in range(len(plain)):
+        a, b, c = item(plain, i), item(cached, i), item(again, i)
         for key in ("static", "wrist", "goal", "future_wrist"):
-            assert np.array_equal(plain[i][key], cached[i][key]) and np.array_equal(cached[i][key], again[i][key])
+            assert np.array_equal(a[key], b[key]) and np.array_equal(b[key], c[key])
 
 
 def test_cache_key_ignores_labels_but_not_content(folder: Path, tmp_path: Path) -> None:

@@ -4,7 +4,15 @@
 Per window step ``t`` (episode frame ``s + t``) a sample holds both cameras, the raw state, the
 action chunk ``a[s+t : s+t+k]``, the frames ``s+t+3`` that the future-image head predicts, and the
 progress ``(s+t+1)/N``. The goal image is a real static frame ``u`` steps after the window's last
-frame, ``u`` drawn uniformly from 1-25 (clamped to the episode end), as in GR-MG's training.
+frame, ``u`` drawn uniformly from 1-25 (clamped to the episode end), as in GR-MG's training, and
+drawn afresh every time the window is served (from the global NumPy generator that the trainer
+seeds per stream position), so each epoch pairs a window with another goal.
+
+With ``truncate`` (the default) each sample keeps only its first ``T`` steps, ``T`` uniform in
+1..h, and anchors the goal to step ``T-1``: the steps after it are switched off by the masks. The
+agent asks for an action at history position ``T-1`` with a goal 1-7 steps ahead whenever a subtask
+is younger than h steps; without truncation position ``j`` only ever saw goals at least ``h-j``
+steps ahead, so that input was never trained.
 
 Windows start at ``0 .. N-h`` (one window when the episode is shorter than ``h``), so every step is
 seen at every history length up to ``h``; the causal model needs no windows that begin before the
@@ -60,7 +68,7 @@ class PolicyDataConfig:
     goal_range: tuple[int, int] = (1, 25)  # goal frame this many steps after the window, inclusive
     latent: int = 32  # size of the cVAE noise each sample carries
     use_actions: bool = True  # False: video samples (above)
-    seed: int = 0
+    truncate: bool = True  # keep a random prefix of 1..h steps and anchor the goal to its last step
 
     def __post_init__(self) -> None:
         if self.history < 1 or self.chunk < 1 or self.latent < 1 or self.future_offset < 0:
@@ -113,8 +121,9 @@ class PolicyDataset(Dataset):
         ep = self.episodes[e]
         n, h, k, f = ep.length, cfg.history, cfg.chunk, cfg.future_offset
         steps = s + np.arange(h)
-        step_mask = steps < n
-        last = min(s + h - 1, n - 1)
+        kept = int(np.random.randint(1, h + 1)) if cfg.truncate else h
+        step_mask = (steps < n) & (np.arange(h) < kept)
+        last = min(s + kept - 1, n - 1)
         # One fetch per camera covers the window and its future frames (they overlap).
         span = np.minimum(np.arange(s, s + h + f), n - 1)
         sample: dict = {}
@@ -125,7 +134,7 @@ class PolicyDataset(Dataset):
         chunk_steps = steps[:, None] + np.arange(k)[None, :]
         if cfg.use_actions:
             assert ep.actions is not None and ep.states is not None
-            action_mask = chunk_steps < n
+            action_mask = (chunk_steps < n) & step_mask[:, None]
             actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
             states = ep.states[np.minimum(steps, n - 1)]
         else:
@@ -134,7 +143,7 @@ class PolicyDataset(Dataset):
             states = np.tile(STILL_STATE, (h, 1))
         future_mask = step_mask & (steps + f < n)
         lo, hi = cfg.goal_range
-        goal_at = min(last + int(np.random.default_rng([cfg.seed, i]).integers(lo, hi + 1)), n - 1)
+        goal_at = min(last + int(np.random.randint(lo, hi + 1)), n - 1)
         sample.update(
             states=states,
             actions=actions.astype(np.float32),

@@ -35,7 +35,12 @@ _POSITIVE = (
     "dec_patch",
     "dec_dim",
     "dec_layers",
+    "static_size",
+    "wrist_size",
+    "goal_size",
+    "feature_copies",
 )
+BACKBONES = ("", "efficientnet-lite0")
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,18 @@ class PolicyConfig(JsonConfig):
     resampler_tokens: int = 4  # tokens per image after resampling
     resampler_layers: int = 1
     shift_augment: int = 4  # training-time random shift of the input images, in pixels (0: off)
+    # Frozen pretrained backbone (grmg/policy/backbone.py) instead of the ViT: "" trains the ViT from
+    # scratch on image_size pixels; "efficientnet-lite0" feeds the resampler the frozen ImageNet
+    # network's stride-16 features of each camera at its own size, computed once per frame and cached
+    # in training (grmg/policy/features.py). image_size is then only the future-frame head's size.
+    backbone: str = ""
+    static_size: int = 64  # px fed to the backbone: the static camera (4x4 feature cells)
+    wrist_size: int = 64  # the wrist camera (4x4)
+    goal_size: int = 64  # the goal image, at the goal generator's resolution (4x4); at static_size
+    # the goal's features are the static camera's, cached once
+    feature_copies: int = 2  # cached feature copies per frame in training: one clean, the rest jittered
+    film: bool = True  # the instruction scales and shifts the feature cells and steers the resampler
+    absolute_state: bool = True  # also feed the EE pose in the world frame and its height above the table
     # Query tokens per step.
     obs_tokens: int = 2  # [OBS] tokens feeding the future-image decoder
     # cVAE action head.
@@ -102,6 +119,8 @@ class PolicyConfig(JsonConfig):
         for dim, heads, what in widths:
             if dim % heads:
                 raise ValueError(f"PolicyConfig.{what}={dim} must be divisible by its head count {heads}")
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"PolicyConfig.backbone must be one of {BACKBONES}, got {self.backbone!r}")
         if self.shift_augment < 0 or self.future_offset < 0:
             raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
 
@@ -130,9 +149,53 @@ CONFIGS: dict[str, PolicyConfig] = {
         dec_dim=16,
         shift_augment=0,
     ),
-    "cpu": PolicyConfig(),
+    # The ViT of "cpu-vit" trained from scratch, with the frozen backbone instead (tests).
+    "tiny-lite0": PolicyConfig(
+        image_size=16,
+        history=3,
+        chunk=2,
+        d_model=32,
+        layers=2,
+        heads=2,
+        patch=8,
+        enc_dim=16,
+        enc_layers=1,
+        enc_heads=2,
+        resampler_tokens=2,
+        obs_tokens=1,
+        latent=8,
+        cvae_dim=16,
+        aux_heads=2,
+        dec_patch=8,
+        dec_dim=16,
+        shift_augment=0,
+        backbone="efficientnet-lite0",
+        static_size=32,
+        wrist_size=16,
+        goal_size=32,
+    ),
+    # The shipped size: frozen ImageNet features, so the CPU trains only the resampler, trunk and heads.
+    "cpu": PolicyConfig(
+        image_size=32,
+        history=4,
+        chunk=5,
+        layers=3,
+        resampler_tokens=2,
+        obs_tokens=1,
+        enc_layers=1,
+        backbone="efficientnet-lite0",
+        dec_patch=8,
+        w_gripper=0.1,
+    ),
+    # The earlier default: a small ViT learnt from scratch on 64 px (the pretrained encoder's control).
+    "cpu-vit": PolicyConfig(absolute_state=False),
     "gpu": PolicyConfig(
-        image_size=128,
+        backbone="efficientnet-lite0",
+        static_size=128,
+        wrist_size=96,
+        goal_size=64,
+        feature_copies=4,
+        image_size=64,
         d_model=384,
         layers=12,
         heads=6,

@@ -17,6 +17,7 @@ import torch
 
 from grmg.images import resize_square
 from grmg.policy.config import PolicyConfig
+from grmg.policy.features import FrameFeatures
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.model import PolicyModel
 from grmg.policy.state import RAW_STATE_DIM, to_env_actions
@@ -45,6 +46,7 @@ class Policy:
         self.device = torch.device(device)
         self._encoder = text_encoder
         self._text: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        self._features = FrameFeatures(self.config, self.device) if self.config.backbone else None
 
     @classmethod
     def from_state(
@@ -107,15 +109,15 @@ class Policy:
         if static.shape[1] != t or wrist.shape[1] != t:
             lengths = f"static_hist {static.shape[1]}, wrist_hist {wrist.shape[1]}, states_hist {t}"
             raise ValueError(f"the histories must have one length; got {lengths}")
+        goal_in = _frames("goal", goal, cfg.image_size, single=True)
+        if self._features is not None:  # the checks above passed: encode the frames as given
+            static = self._features("static", np.asarray(static_hist))[None]
+            wrist = self._features("wrist", np.asarray(wrist_hist))[None]
+            goal_in = self._features("goal", np.asarray(goal)[None])
         text, has_text = self._text_input(instruction)
         dev = self.device
         out = self.model(
-            static.to(dev),
-            wrist.to(dev),
-            torch.from_numpy(states)[None].to(dev),
-            _frames("goal", goal, cfg.image_size, single=True).to(dev),
-            text,
-            has_text,
+            static.to(dev), wrist.to(dev), torch.from_numpy(states)[None].to(dev), goal_in.to(dev), text, has_text
         )
         chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)
         return chunk.cpu().numpy(), float(out.progress[0, -1])

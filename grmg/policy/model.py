@@ -21,13 +21,13 @@ from torch import nn
 
 from grmg.policy.config import PolicyConfig
 from grmg.policy.cvae import ActionCVAE
+from grmg.policy.feature_encoder import FeatureEncoder
 from grmg.policy.heads import FutureDecoder, ProgressHead
 from grmg.policy.image_encoder import ImageEncoder, random_shift
 from grmg.policy.layers import Stack
 from grmg.policy.mask import TokenLayout
-from grmg.policy.state import STATE_DIM, normalise_arm, relative_state
-
-TEXT_DIM = 384  # all-MiniLM-L6-v2's sentence embedding
+from grmg.policy.state import normalise_arm, state_dim, state_features
+from grmg.text import EMBED_DIM as TEXT_DIM
 
 
 @dataclass
@@ -47,10 +47,11 @@ class PolicyModel(nn.Module):
         d = config.d_model
         goal_tokens = config.resampler_tokens if config.use_goal_image else 0
         self.layout = TokenLayout(goal_tokens, config.resampler_tokens, config.obs_tokens)
-        self.images = ImageEncoder(config)
+        # Pixels through a ViT learnt here, or frozen-backbone features through the feature encoder.
+        self.images = FeatureEncoder(config) if config.backbone else ImageEncoder(config)
         self.text_proj = nn.Linear(TEXT_DIM, d)
         self.null_text = nn.Parameter(torch.randn(d) * 0.02)
-        self.state_proj = nn.Linear(STATE_DIM, d)
+        self.state_proj = nn.Linear(state_dim(config), d)
         self.slot_emb = nn.Parameter(torch.randn(self.layout.per_step, d) * 0.02)  # query slots: their whole content
         self.step_emb = nn.Parameter(torch.randn(config.history, 1, d) * 0.02)
         self.goal_emb = nn.Parameter(torch.randn(config.resampler_tokens, d) * 0.02)
@@ -91,30 +92,40 @@ class PolicyModel(nn.Module):
         latent_noise: torch.Tensor | None = None,
         decode_future: bool = False,
     ) -> PolicyOutput:
-        """static, wrist (B, T, 3, S, S) uint8; states (B, T, 15) raw; goal (B, 3, S, S) uint8;
+        """static, wrist (B, T, 3, S, S) uint8; states (B, T, 15) raw; goal (B, 3, S, S) uint8 (with a
+        backbone: their features (B, T, C, m, m) and (B, C, m, m) instead, ``grmg.policy.features``);
         text (B, 384) pooled embeddings; has_text (B,) bool; actions (B, T, k, 7) env actions and
         action_mask (B, T, k) only in training (they feed the cVAE encoder); latent_noise (B, T, latent)
         optionally the cVAE's standard-normal draws."""
         cfg, (b, t) = self.config, static.shape[:2]
         if t > cfg.history:
             raise ValueError(f"history of {t} steps is longer than the model's h={cfg.history}")
-        static_goal = torch.cat([static, goal[:, None]], 1)  # one shift for both: they stay aligned
-        if self.training and cfg.shift_augment:
-            static_goal, wrist = random_shift(static_goal, cfg.shift_augment), random_shift(wrist, cfg.shift_augment)
-        static_tok = self.images(static_goal[:, :t], "static")  # (B, T, R, d)
-        wrist_tok = self.images(wrist, "wrist")
+        static_tok, wrist_tok, goal_tok = self._image_tokens(static, wrist, goal, text, has_text)
         per_step = [
             self._text_token(text, has_text)[:, None, None].expand(-1, t, 1, -1),
-            self.state_proj(relative_state(states, cfg))[:, :, None],
+            self.state_proj(state_features(states, cfg))[:, :, None],
             static_tok,
             wrist_tok,
             static_tok.new_zeros(b, t, self.layout.per_step - self.layout.index("act").start, cfg.d_model),
         ]
         x = (torch.cat(per_step, 2) + self.slot_emb + self.step_emb[:t]).flatten(1, 2)
         if cfg.use_goal_image:
-            x = torch.cat([self.images(static_goal[:, t], "static") + self.goal_emb, x], 1)
+            x = torch.cat([goal_tok + self.goal_emb, x], 1)
         h = self.trunk(x, self.mask(t, x.device))[:, self.layout.goal_tokens :].unflatten(1, (t, -1))
         return self._heads(h, actions, action_mask, latent_noise, decode_future)
+
+    def _image_tokens(self, static, wrist, goal, text, has_text):
+        """(B, T, R, d) static and wrist tokens and (B, R, d) goal tokens."""
+        cfg = self.config
+        if cfg.backbone:
+            feats = lambda x, role: self.images(x, role, text, has_text)  # noqa: E731
+            return feats(static, "static"), feats(wrist, "wrist"), feats(goal, "goal")
+        t = static.shape[1]
+        static_goal = torch.cat([static, goal[:, None]], 1)  # one shift for both: they stay aligned
+        if self.training and cfg.shift_augment:
+            static_goal, wrist = random_shift(static_goal, cfg.shift_augment), random_shift(wrist, cfg.shift_augment)
+        tokens = self.images(static_goal, "static")  # the goal is a static-camera frame
+        return tokens[:, :t], self.images(wrist, "wrist"), tokens[:, t]
 
     def _heads(self, h: torch.Tensor, actions, action_mask, latent_noise, decode_future: bool) -> PolicyOutput:
         b, t = h.shape[:2]

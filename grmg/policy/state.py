@@ -14,6 +14,14 @@ invariant to where the window starts, like the actions, which are deltas in the 
 Joint angles are left out: they are absolute, so they would tie the policy to the arm's pose in the
 world that the relative state deliberately removes (GR-1 likewise feeds only the EE pose and gripper).
 
+With ``absolute_state`` the policy also gets the pose in the world frame, 9 more numbers:
+
+    (p_t - WORKSPACE_CENTRE) / ABSOLUTE_POS_SCALE, and the first two columns of R_t
+
+The relative part says how the arm moved within the window; only the absolute part says how high
+the fingers are above the table, which decides when to close them, and where the arm is relative
+to the furniture, which the relative state deliberately forgets.
+
 Actions. The arm part ``(dx, dy, dz, droll, dpitch, dyaw)`` is divided by ``action_pos_scale`` /
 ``action_rot_scale`` (the expert's largest step) so the regression targets are of order one; the
 gripper stays a 1/0 (open/closed) target of a logit.
@@ -26,7 +34,14 @@ import torch
 from grmg.policy.config import PolicyConfig
 
 STATE_DIM = 10  # dp 3 + rot6 6 + gripper 1
+ABSOLUTE_DIM = 9  # world position 3 + world rot6 6
 RAW_STATE_DIM = 15
+WORKSPACE_CENTRE = (0.45, 0.0, 0.2)  # m: above the middle of the table, in the world frame
+ABSOLUTE_POS_SCALE = 0.2  # m: the workspace's half-extent, so positions are of order one
+
+
+def state_dim(config: PolicyConfig) -> int:
+    return STATE_DIM + (ABSOLUTE_DIM if config.absolute_state else 0)
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
@@ -40,6 +55,20 @@ def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.stack(r, -1) for r in rows], -2)
 
 
+def _rot6(rot: torch.Tensor) -> torch.Tensor:
+    return rot[..., :, :2].transpose(-1, -2).reshape(*rot.shape[:-2], 6)  # column 1 then column 2
+
+
+def state_features(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
+    """(B, T, 15) raw states -> (B, T, state_dim(config)): relative, then absolute when configured."""
+    rel = relative_state(states, config)
+    if not config.absolute_state:
+        return rel
+    centre = torch.tensor(WORKSPACE_CENTRE, dtype=states.dtype, device=states.device)
+    pos = (states[..., :3] - centre) / ABSOLUTE_POS_SCALE
+    return torch.cat([rel, pos, _rot6(quat_to_matrix(states[..., 3:7]))], -1)
+
+
 def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     """(B, T, 15) raw world-frame states -> (B, T, 10) relative to each window's step 0."""
     if states.shape[-1] != RAW_STATE_DIM:
@@ -48,7 +77,7 @@ def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     r0_t = rot[:, :1].transpose(-1, -2)  # (B, 1, 3, 3): R0^T
     dp = (r0_t @ (pos - pos[:, :1]).unsqueeze(-1)).squeeze(-1) / config.state_pos_scale
     rel = r0_t @ rot
-    rot6 = rel[..., :, :2].transpose(-1, -2).reshape(*rel.shape[:-2], 6)  # column 1 then column 2
+    rot6 = _rot6(rel)
     grip = states[..., 7:8] / config.gripper_scale
     return torch.cat([dp, rot6, grip], -1)
 

@@ -31,6 +31,7 @@ from grmg.data import PolicyDataConfig, PolicyDataset, Selection
 from grmg.data.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
+from grmg.policy.features import FeatureCache, FeatureWindows
 from grmg.policy.inference import TASK_NAME
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.losses import policy_loss, training_forward
@@ -43,7 +44,7 @@ from grmg.train.task import TrainTask
 STAGE_ANNOTATIONS = {"video": ANNOTATIONS, "pretrain": WITH_ACTIONS, "finetune": ("full",)}
 
 
-def data_config(config: PolicyConfig, seed: int = 0, use_actions: bool = True) -> PolicyDataConfig:
+def data_config(config: PolicyConfig, use_actions: bool = True) -> PolicyDataConfig:
     """The dataset shape a model config needs: one source for image size, h, k and the future offset.
     ``use_actions=False`` gives the video stage's samples."""
     return PolicyDataConfig(
@@ -53,7 +54,6 @@ def data_config(config: PolicyConfig, seed: int = 0, use_actions: bool = True) -
         future_offset=config.future_offset,
         latent=config.latent,
         use_actions=use_actions,
-        seed=seed,
     )
 
 
@@ -72,6 +72,7 @@ class PolicyTask(TrainTask):
     variants: tuple[str, ...] | None = None  # None: every variant in the folder
     init: Path | None = None  # checkpoint (or run folder) whose weights start the run
     cache_dir: Path | None = None  # decoded-frame cache; None decodes JPEGs on every read
+    feature_dir: Path | None = None  # backbone-feature cache (configs with a backbone); None: DATA/.cache/features
     text_encoder: SentenceEncoder | None = None  # None: the frozen MiniLM on the CPU
 
     name = TASK_NAME
@@ -102,7 +103,10 @@ class PolicyTask(TrainTask):
         if len(ds) == 0:
             annotations = ", ".join(self.selection.annotations)
             raise ValueError(f"{self.data}: no episodes with annotation {annotations} for stage {self.stage!r}")
-        return ds
+        if not self.config.backbone:
+            return ds
+        cache = FeatureCache(self.feature_dir or Path(self.data) / ".cache" / "features", self.config)
+        return FeatureWindows(ds, cache, progress=True)
 
     def collate(self, samples: list[Any]) -> dict[str, Any]:
         batch = default_collate(samples)
@@ -119,8 +123,11 @@ class PolicyTask(TrainTask):
 
 # The loop's settings per model size: DESIGN.md's AdamW at lr 1e-3 with warmup, cosine and clipping
 # at 1.0. `cpu` is about an hour on two shared cores (~19 samples/s, benchmarks/results/policy_speed.md).
+_TINY = TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every=10, ckpt_every=100)
 TRAIN_DEFAULTS = {
-    "tiny": TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every=10, ckpt_every=100),
-    "cpu": TrainConfig(steps=2000, batch_size=32, lr=1e-3, warmup_steps=200, log_every=25, ckpt_every=250),
+    "tiny": _TINY,
+    "tiny-lite0": _TINY,
+    "cpu": TrainConfig(steps=6000, batch_size=64, lr=1e-3, warmup_steps=300, log_every=50, ckpt_every=500),
+    "cpu-vit": TrainConfig(steps=2000, batch_size=32, lr=1e-3, warmup_steps=200, log_every=25, ckpt_every=250),
     "gpu": TrainConfig(steps=50_000, batch_size=128, lr=1e-3, warmup_steps=2000, ckpt_every=2500, num_workers=8),
 }

@@ -1,0 +1,76 @@
+"""Frozen backbone features -> a few instruction-aware tokens per image.
+
+The frozen EfficientNet (``grmg.policy.backbone``) turns each camera image into a grid of
+112-channel cells (6x6 for the static camera at 96 px, 4x4 for the wrist camera and the goal). This
+module is what the policy learns on top of them. Every cell is projected to ``enc_dim`` and given
+its position and its image's role (static, wrist, goal); with ``film`` the instruction's sentence
+embedding scales and shifts every cell (FiLM) and is added to the resampler's learned queries, so
+"lift the red block" and "lift the blue block" read different cells of the same image; the
+``enc_layers`` self-attention blocks mix the cells and the perceiver resampler reduces them to
+``resampler_tokens`` tokens for the trunk. Without ``film`` (and in the no-text ablation) the text
+input is never read here, so the ablation stays an ablation.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from grmg.policy.backbone import FEATURE_CHANNELS, STRIDE
+from grmg.policy.config import PolicyConfig
+from grmg.policy.layers import Block, Stack
+from grmg.text import EMBED_DIM as TEXT_DIM
+
+ROLES = ("static", "wrist", "goal")
+
+
+def cells(size: int) -> int:
+    """Feature cells per side for an image of ``size`` pixels (SAME padding rounds up)."""
+    return -(-size // STRIDE)
+
+
+def role_sizes(config: PolicyConfig) -> dict[str, int]:
+    return {"static": config.static_size, "wrist": config.wrist_size, "goal": config.goal_size}
+
+
+class FeatureEncoder(nn.Module):
+    def __init__(self, config: PolicyConfig) -> None:
+        super().__init__()
+        d = config.enc_dim
+        self.film = config.film and config.use_text
+        self.inp = nn.Sequential(nn.LayerNorm(FEATURE_CHANNELS), nn.Linear(FEATURE_CHANNELS, d))
+        grid = {role: cells(size) ** 2 for role, size in role_sizes(config).items()}
+        self.pos = nn.ParameterDict({role: nn.Parameter(torch.randn(1, n, d) * 0.02) for role, n in grid.items()})
+        self.role = nn.ParameterDict({role: nn.Parameter(torch.randn(d) * 0.02) for role in ROLES})
+        self.text_film = nn.Linear(TEXT_DIM, 2 * d)
+        self.text_query = nn.Linear(TEXT_DIM, d)
+        for layer in (self.text_film, self.text_query):  # start as the identity: no text effect at step 0
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+        self.text_film.requires_grad_(self.film)
+        self.text_query.requires_grad_(self.film)
+        self.mix = Stack(config.enc_layers, d, config.enc_heads, config.mlp_ratio, config.dropout)
+        self.latents = nn.Parameter(torch.randn(1, config.resampler_tokens, d) * 0.02)
+        self.resampler = nn.ModuleList(
+            Block(d, config.enc_heads, config.mlp_ratio, config.dropout, cross=True)
+            for _ in range(config.resampler_layers)
+        )
+        self.norm = nn.LayerNorm(d)
+        self.proj = nn.Linear(d, config.d_model)
+
+    def forward(self, features: torch.Tensor, role: str, text: torch.Tensor, has_text: torch.Tensor) -> torch.Tensor:
+        """features (B, ..., C, m, m) of one role, text (B, 384), has_text (B,) -> (B, ..., R, d_model)."""
+        lead = features.shape[:-3]
+        x = features.reshape(-1, *features.shape[-3:]).flatten(2).transpose(1, 2).float()  # (N, m*m, C)
+        x = self.inp(x) + self.pos[role] + self.role[role]
+        queries = self.latents.expand(x.shape[0], -1, -1)
+        if self.film:
+            per_image = x.shape[0] // text.shape[0]  # the ... dims, flattened after B
+            cond = (text * has_text[:, None].to(text.dtype)).repeat_interleave(per_image, 0)
+            gamma, beta = self.text_film(cond)[:, None].chunk(2, -1)
+            x = x * (1 + gamma) + beta
+            queries = queries + self.text_query(cond)[:, None]
+        x = self.mix(x)
+        for block in self.resampler:
+            queries = block(queries, context=x)
+        return self.proj(self.norm(queries)).reshape(*lead, -1, self.proj.out_features)

@@ -1,0 +1,203 @@
+"""The frozen backbone's features, computed once per frame: cached on disk for training, memoised
+in the agent.
+
+Training. A window of h steps needs 2h camera images and a goal; running EfficientNet on all of them
+for every sample would cost ~100x the trainable part. The backbone is frozen, so each frame's
+features never change: ``FeatureCache`` computes them once per (episode, role, size, copy) and
+memory-maps them as float16 ``.npy`` files, and ``FeatureWindows`` swaps a window's pixels for
+them. Augmentation has to happen before the backbone, so the cache holds ``copies`` versions of
+every episode: copy 0 is the frames as recorded, each further copy the whole episode under one
+random ``Jitter`` (a shift of a few pixels and a brightness / contrast / saturation / hue change),
+the same for every frame, camera and goal of that copy, so a window and its goal stay consistent.
+Each sample picks its copy at random; the frames a policy will meet on an unseen scene variant's
+lighting and colours are then not the first colour shift it has seen.
+
+Inference. ``FrameFeatures`` runs the backbone on the agent's frames and remembers the last few
+by their bytes, so a closed-loop step encodes only its new frame, not the whole history again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+from tqdm import tqdm
+
+from grmg.data.frames import cache_key
+from grmg.data.policy_dataset import PolicyDataset
+from grmg.episodes import EpisodeMeta, read_episode
+from grmg.episodes.folder import list_episodes
+from grmg.images import resize_square
+from grmg.policy.backbone import load_backbone
+from grmg.policy.config import PolicyConfig
+from grmg.policy.feature_encoder import role_sizes
+
+CACHE_VERSION = 1  # bump when the backbone, the jitter or the file layout changes
+ROLE_CAMERA = {"static": "static", "wrist": "wrist", "goal": "static"}  # the goal is a static frame
+ENCODE_BATCH = 64
+
+
+@dataclass(frozen=True)
+class Jitter:
+    """One cached copy's augmentation. Shifts are in pixels of a 128 px image (scaled per size)."""
+
+    dy: int = 0
+    dx: int = 0
+    brightness: float = 0.0  # added, as a fraction of full scale
+    contrast: float = 1.0
+    saturation: float = 1.0
+    hue: float = 0.0  # fraction of the colour circle
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, shift: int = 6) -> Jitter:
+        dy, dx = (int(v) for v in rng.integers(-shift, shift + 1, 2))
+        return cls(
+            dy, dx, float(rng.uniform(-0.12, 0.12)), float(rng.uniform(0.75, 1.25)), float(rng.uniform(0.7, 1.3)),
+            float(rng.uniform(-0.04, 0.04)),
+        )
+
+    def apply(self, frames: np.ndarray) -> np.ndarray:
+        """(N, S, S, 3) uint8 -> the same frames shifted (edges replicated) and recoloured."""
+        s = frames.shape[1]
+        dy, dx = round(self.dy * s / 128), round(self.dx * s / 128)
+        pad = max(abs(dy), abs(dx))
+        if pad:
+            padded = np.pad(frames, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+            frames = padded[:, pad + dy : pad + dy + s, pad + dx : pad + dx + s]
+        x = frames.astype(np.float32) / 255.0
+        if self.hue:
+            hsv = np.stack([cv2.cvtColor(f, cv2.COLOR_RGB2HSV) for f in x])  # float: H in degrees
+            hsv[..., 0] = (hsv[..., 0] + 360.0 * self.hue) % 360.0
+            x = np.stack([cv2.cvtColor(f, cv2.COLOR_HSV2RGB) for f in hsv])
+        grey = x.mean(-1, keepdims=True)
+        x = grey + (x - grey) * self.saturation
+        x = (x - x.mean((1, 2, 3), keepdims=True)) * self.contrast + x.mean((1, 2, 3), keepdims=True)
+        x = x + self.brightness
+        return (np.clip(x, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def copy_jitters(meta: EpisodeMeta, copies: int) -> list[Jitter]:
+    """Copy 0 is untouched; the others derive from the episode id alone, so a cache is reproducible."""
+    seed = int.from_bytes(hashlib.sha1(meta.id.encode()).digest()[:4], "little")
+    rng = np.random.default_rng([CACHE_VERSION, seed])
+    return [Jitter()] + [Jitter.draw(rng) for _ in range(copies - 1)]
+
+
+@torch.inference_mode()
+def encode(backbone: torch.nn.Module, frames: np.ndarray) -> np.ndarray:
+    """(N, S, S, 3) uint8 -> (N, C, m, m) float16 features, in batches."""
+    out = []
+    for i in range(0, len(frames), ENCODE_BATCH):
+        x = torch.from_numpy(np.ascontiguousarray(frames[i : i + ENCODE_BATCH])).permute(0, 3, 1, 2)
+        out.append(backbone(x.contiguous(memory_format=torch.channels_last)).to(torch.float16).numpy())
+    return np.concatenate(out)
+
+
+class FeatureCache:
+    """``<folder>/<episode key>.<role>.<copies>x.npy``: (copies, N, C, m, m) float16, memory-mapped."""
+
+    def __init__(self, folder: str | Path, config: PolicyConfig) -> None:
+        self.folder = Path(folder)
+        self.sizes = role_sizes(config)
+        self.copies = config.feature_copies
+        self.name = f"{config.backbone}-v{CACHE_VERSION}"
+        self._backbone: torch.nn.Module | None = None
+
+    def _path(self, meta: EpisodeMeta, length: int, role: str) -> Path:
+        """The goal is a static frame: at the static camera's size it shares the static file."""
+        camera = ROLE_CAMERA[role]
+        key = cache_key(meta, length, self.sizes[role])
+        return self.folder / self.name / f"{key}.{camera}.{self.copies}x.npy"
+
+    def load(self, path: Path, meta: EpisodeMeta, length: int) -> dict[str, np.ndarray]:
+        """role -> features of the episode at ``path``, computing and writing any that are missing."""
+        targets = {role: self._path(meta, length, role) for role in self.sizes}
+        missing = {targets[role]: role for role in self.sizes if not targets[role].exists()}
+        if missing:
+            self._compute(path, meta, {role: target for target, role in missing.items()})
+        arrays = {target: np.load(target, mmap_mode="r") for target in set(targets.values())}
+        return {role: arrays[target] for role, target in targets.items()}
+
+    def _compute(self, path: Path, meta: EpisodeMeta, targets: dict[str, Path]) -> None:
+        if self._backbone is None:
+            self._backbone = load_backbone().to(memory_format=torch.channels_last)
+        images = read_episode(path).images
+        jitters = copy_jitters(meta, self.copies)
+        for role, target in targets.items():
+            frames = np.stack([resize_square(f, self.sizes[role]) for f in images[ROLE_CAMERA[role]]])
+            feats = np.stack([encode(self._backbone, jitter.apply(frames)) for jitter in jitters])
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+            with open(tmp, "wb") as fh:
+                np.save(fh, feats)
+            os.replace(tmp, target)  # a killed run or a racing worker never leaves a torn file
+
+
+def fill_cache(folder: str | Path, cache: FeatureCache, shard: int = 0, shards: int = 1, progress: bool = True) -> int:
+    """Compute the features of every ``shard``-th finished episode of a recordings folder (with
+    ``shards`` processes the cache fills in parallel before a training run). Returns the count."""
+    entries = [e for e in list_episodes(folder, recover=False) if e.meta is not None and e.frames][shard::shards]
+    for entry in tqdm(entries, desc=f"backbone features {shard + 1}/{shards}", unit="ep", disable=not progress):
+        cache.load(entry.path, entry.meta, entry.frames)
+    return len(entries)
+
+
+class FeatureWindows(Dataset):
+    """``PolicyDataset`` windows with the cameras and the goal as cached backbone features: the
+    same steps, goal frame, masks and targets; only ``static``, ``wrist`` and ``goal`` change."""
+
+    def __init__(self, windows: PolicyDataset, cache: FeatureCache, progress: bool = False) -> None:
+        self.windows = windows
+        self.copies = cache.copies
+        episodes = tqdm(windows.episodes, desc="backbone features", unit="ep", disable=not progress)
+        self.features = [cache.load(ep.path, ep.meta, ep.length) for ep in episodes]
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, i: int) -> dict:
+        sample = self.windows[i]
+        e, s = (int(x) for x in self.windows.index[i])
+        n, h = self.windows.episodes[e].length, self.windows.config.history
+        steps = np.minimum(s + np.arange(h), n - 1)
+        copy = int(np.random.randint(self.copies))  # seeded per stream position by the trainer
+        feats = self.features[e]
+        sample["static"] = np.array(feats["static"][copy, steps])
+        sample["wrist"] = np.array(feats["wrist"][copy, steps])
+        sample["goal"] = np.array(feats["goal"][copy, sample["goal_frame"]])
+        return sample
+
+
+class FrameFeatures:
+    """The backbone on the agent's frames, each distinct frame encoded once per role."""
+
+    def __init__(self, config: PolicyConfig, device: torch.device, capacity: int = 64) -> None:
+        self.sizes = role_sizes(config)
+        self.device = device
+        self.capacity = capacity
+        self.backbone = load_backbone().to(device, memory_format=torch.channels_last)
+        self._memo: OrderedDict[tuple[str, bytes], torch.Tensor] = OrderedDict()
+
+    def __call__(self, role: str, frames: np.ndarray) -> torch.Tensor:
+        """(T, H, W, 3) uint8 -> (T, C, m, m) float features on the device."""
+        resized = [resize_square(f, self.sizes[role]) for f in frames]
+        keys = [(role, hashlib.blake2b(f.tobytes(), digest_size=16).digest()) for f in resized]
+        new = [i for i, k in enumerate(keys) if k not in self._memo]
+        if new:
+            x = torch.from_numpy(np.stack([resized[i] for i in new])).permute(0, 3, 1, 2).to(self.device)
+            with torch.inference_mode():
+                feats = self.backbone(x.contiguous(memory_format=torch.channels_last)).to(torch.float16)
+            for i, f in zip(new, feats, strict=True):
+                self._memo[keys[i]] = f.clone()
+        for k in keys:
+            self._memo.move_to_end(k)
+        while len(self._memo) > self.capacity:
+            self._memo.popitem(last=False)
+        return torch.stack([self._memo[k] for k in keys]).float()
