@@ -124,6 +124,12 @@ class PolicyConfig(JsonConfig):
         if self.shift_augment < 0 or self.future_offset < 0:
             raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
 
+    @property
+    def input_size(self) -> int:
+        """The camera resolution an agent should keep its frames at: the largest the model reads
+        (with a backbone each camera is resized to its own size from this)."""
+        return max(self.static_size, self.wrist_size, self.goal_size) if self.backbone else self.image_size
+
     def with_(self, **changes: Any) -> PolicyConfig:
         return dataclasses.replace(self, **changes)
 
