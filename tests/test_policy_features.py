@@ -12,15 +12,15 @@ import pytest
 import torch
 
 from grmg.cli import main as cli_main
-from grmg.data import PolicyDataset
-from grmg.datagen import GenerateConfig, generate
+from grmg.datasets import PolicyDataset
 from grmg.episodes import read_episode
+from grmg.generation import GenerateConfig, generate
 from grmg.images import resize_square
 from grmg.policy import Policy, get_config
 from grmg.policy.backbone import load_backbone, random_backbone, weights_path
 from grmg.policy.features import FeatureCache, FeatureWindows, FrameFeatures, Jitter, copy_jitters, encode
 from grmg.policy.state import to_env_actions
-from grmg.train.policy_task import data_config
+from grmg.policy.train_task import data_config
 
 LITE = get_config("tiny-lite0")
 

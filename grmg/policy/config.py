@@ -74,7 +74,7 @@ class PolicyConfig(JsonConfig):
     # the goal's features are the static camera's, cached once
     feature_copies: int = 2  # cached feature copies per frame in training: one clean, the rest jittered
     film: bool = True  # the instruction scales and shifts the feature cells and steers the resampler
-    absolute_state: bool = True  # also feed the EE pose in the world frame and its height above the table
+    absolute_state: bool = False  # also feed the EE pose in the world frame and its height above the table
     # Query tokens per step.
     obs_tokens: int = 2  # [OBS] tokens feeding the future-image decoder
     # cVAE action head.
@@ -176,6 +176,7 @@ CONFIGS: dict[str, PolicyConfig] = {
         dec_dim=16,
         shift_augment=0,
         backbone="efficientnet-lite0",
+        absolute_state=True,
         static_size=32,
         wrist_size=16,
         goal_size=32,
@@ -190,13 +191,15 @@ CONFIGS: dict[str, PolicyConfig] = {
         obs_tokens=1,
         enc_layers=1,
         backbone="efficientnet-lite0",
+        absolute_state=True,
         dec_patch=8,
         w_gripper=0.1,
     ),
     # The earlier default: a small ViT learnt from scratch on 64 px (the pretrained encoder's control).
-    "cpu-vit": PolicyConfig(absolute_state=False),
+    "cpu-vit": PolicyConfig(),
     "gpu": PolicyConfig(
         backbone="efficientnet-lite0",
+        absolute_state=True,
         static_size=128,
         wrist_size=96,
         goal_size=64,

@@ -30,8 +30,8 @@ import torch
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
-from grmg.data.frames import cache_key
-from grmg.data.policy_dataset import PolicyDataset
+from grmg.datasets.frames import cache_key
+from grmg.datasets.policy_dataset import PolicyDataset
 from grmg.episodes import EpisodeMeta, read_episode
 from grmg.episodes.folder import list_episodes
 from grmg.images import resize_square

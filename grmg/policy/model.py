@@ -27,7 +27,7 @@ from grmg.policy.image_encoder import ImageEncoder, random_shift
 from grmg.policy.layers import Stack
 from grmg.policy.mask import TokenLayout
 from grmg.policy.state import normalise_arm, state_dim, state_features
-from grmg.text import EMBED_DIM as TEXT_DIM
+from grmg.text import EMBED_DIM
 
 
 @dataclass
@@ -49,7 +49,7 @@ class PolicyModel(nn.Module):
         self.layout = TokenLayout(goal_tokens, config.resampler_tokens, config.obs_tokens)
         # Pixels through a ViT learnt here, or frozen-backbone features through the feature encoder.
         self.images = FeatureEncoder(config) if config.backbone else ImageEncoder(config)
-        self.text_proj = nn.Linear(TEXT_DIM, d)
+        self.text_proj = nn.Linear(EMBED_DIM, d)
         self.null_text = nn.Parameter(torch.randn(d) * 0.02)
         self.state_proj = nn.Linear(state_dim(config), d)
         self.slot_emb = nn.Parameter(torch.randn(self.layout.per_step, d) * 0.02)  # query slots: their whole content

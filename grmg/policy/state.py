@@ -31,17 +31,18 @@ from __future__ import annotations
 
 import torch
 
+from grmg.episodes.channels import STORED_STATE_DIM
 from grmg.policy.config import PolicyConfig
 
-STATE_DIM = 10  # dp 3 + rot6 6 + gripper 1
+STATE_FEATURE_DIM = 10  # the relative state per step: dp 3 + rot6 6 + gripper 1
 ABSOLUTE_DIM = 9  # world position 3 + world rot6 6
-RAW_STATE_DIM = 15
 WORKSPACE_CENTRE = (0.45, 0.0, 0.2)  # m: above the middle of the table, in the world frame
 ABSOLUTE_POS_SCALE = 0.2  # m: the workspace's half-extent, so positions are of order one
 
 
 def state_dim(config: PolicyConfig) -> int:
-    return STATE_DIM + (ABSOLUTE_DIM if config.absolute_state else 0)
+    """What the model sees per step: the relative state, then the absolute pose when configured."""
+    return STATE_FEATURE_DIM + (ABSOLUTE_DIM if config.absolute_state else 0)
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
@@ -71,8 +72,8 @@ def state_features(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
 
 def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     """(B, T, 15) raw world-frame states -> (B, T, 10) relative to each window's step 0."""
-    if states.shape[-1] != RAW_STATE_DIM:
-        raise ValueError(f"states must have {RAW_STATE_DIM} values per step, got shape {tuple(states.shape)}")
+    if states.shape[-1] != STORED_STATE_DIM:
+        raise ValueError(f"states must have {STORED_STATE_DIM} values per step, got shape {tuple(states.shape)}")
     pos, rot = states[..., :3], quat_to_matrix(states[..., 3:7])
     r0_t = rot[:, :1].transpose(-1, -2)  # (B, 1, 3, 3): R0^T
     dp = (r0_t @ (pos - pos[:, :1]).unsqueeze(-1)).squeeze(-1) / config.state_pos_scale

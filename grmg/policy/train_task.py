@@ -27,16 +27,16 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
-from grmg.data import PolicyDataConfig, PolicyDataset, Selection
-from grmg.data.selection import WITH_ACTIONS
+from grmg.checkpoint import load_model_checkpoint
+from grmg.datasets import PolicyDataConfig, PolicyDataset, Selection
+from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
 from grmg.policy.features import FeatureCache, FeatureWindows
-from grmg.policy.inference import TASK_NAME
+from grmg.policy.inference import KIND, TASK_NAME
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.model import PolicyModel
-from grmg.train.checkpoint import load_checkpoint
 from grmg.train.config import TrainConfig
 from grmg.train.distributed import mean_over_ranks
 from grmg.train.task import TrainTask
@@ -86,9 +86,7 @@ class PolicyTask(TrainTask):
     def build_model(self) -> nn.Module:
         model = PolicyModel(self.config)
         if self.init is not None:
-            saved, weights = load_checkpoint(self.init)
-            if saved.get("task") != self.name:
-                raise ValueError(f"--init {self.init}: a {saved.get('task')!r} checkpoint, not a policy one")
+            _, weights = load_model_checkpoint(self.init, self.name, KIND, source=f"--init {self.init}")
             try:
                 model.load_state_dict(weights)
             except RuntimeError as e:
@@ -124,7 +122,7 @@ class PolicyTask(TrainTask):
 # The loop's settings per model size: DESIGN.md's AdamW at lr 1e-3 with warmup, cosine and clipping
 # at 1.0. `cpu` is about an hour on two shared cores (~19 samples/s, benchmarks/results/policy_speed.md).
 _TINY = TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every=10, ckpt_every=100)
-TRAIN_DEFAULTS = {
+TRAIN_PRESETS = {
     "tiny": _TINY,
     "tiny-lite0": _TINY,
     "cpu": TrainConfig(steps=6000, batch_size=64, lr=1e-3, warmup_steps=300, log_every=50, ckpt_every=500),

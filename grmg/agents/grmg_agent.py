@@ -13,7 +13,7 @@ sentence, a no-text policy ignores the instruction, and a policy without a goal 
 skip goal generation altogether (no diffusion is paid for an input that is never read).
 
 The models are passed in (this module needs neither torch nor the model packages at run time);
-:mod:`grmg.rollout.factory` loads them from checkpoints.
+:mod:`grmg.agents.factory` loads them from checkpoints.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from grmg.agents.ensemble import TemporalEnsemble
 from grmg.images import resize_square
-from grmg.rollout.ensemble import TemporalEnsemble
 from grmg.sim.env import Observation, TabletopEnv
 from grmg.sim.tasks import Task
 
@@ -93,7 +93,7 @@ class GRMGAgent:
             raise ValueError("this policy takes a goal image: the agent needs a goal generator")
         self.goal_offset = int(goalgen.config.goal_offset[0]) if goalgen is not None else 0
         self.interval = regeneration_interval(settings, self.goal_offset) if self.uses_goal else 0
-        self._blank_goal = np.zeros((pc.image_size, pc.image_size, 3), np.uint8)
+        self._blank_goal = np.zeros((pc.input_size, pc.input_size, 3), np.uint8)
         self._ensemble = TemporalEnsemble(pc.chunk, settings.ensemble_decay) if settings.temporal_ensemble else None
         self.state = AgentState(history=deque(maxlen=pc.history))
 
@@ -115,7 +115,7 @@ class GRMGAgent:
             raise RuntimeError("GRMGAgent.act before start_task")
         if "static" not in obs.images or "wrist" not in obs.images:
             raise ValueError("the GR-MG agent needs rendered observations (EnvConfig(render=True))")
-        size = self.policy.config.image_size
+        size = self.policy.config.input_size
         s.history.append((resize_square(obs.images["static"], size), resize_square(obs.images["wrist"], size),
                           obs.state_vector()))  # fmt: skip
         s.generated_now = self.uses_goal and (s.step % self.interval == 0 if self.interval else s.step == 0)
