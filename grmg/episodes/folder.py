@@ -20,7 +20,8 @@ from tqdm import tqdm
 from grmg.episodes.entries import EpisodeEntry, full_entry, summary_entry
 from grmg.episodes.labels import validate_label
 from grmg.episodes.layout import RELABEL_SUFFIX, TRASH, episode_files, episode_path, id_of, require_folder
-from grmg.episodes.recovery import is_locked, recover_folder
+from grmg.episodes.locks import claim
+from grmg.episodes.recovery import recover_folder
 from grmg.episodes.relabel import clean_relabel_leftovers, relabel
 from grmg.episodes.trash import list_trash, restore, trash
 from grmg.episodes.writer import EPISODE_SUFFIX, PARTIAL_SUFFIX
@@ -50,7 +51,8 @@ def open_folder(folder: str | Path) -> list[str]:
 
 def list_episodes(folder: str | Path, recover: bool = True) -> list[EpisodeEntry]:
     """Every ``*.mcap`` in the folder, sorted by id, from the MCAP summaries only (cheap). Files that
-    are not usable episodes are entries with ``error`` set; listing never raises because of a file."""
+    are not usable episodes are entries with ``error`` set; listing never raises because of a file.
+    Episodes being recorded are not listed: they are ``*.mcap.partial`` until saved."""
     folder = require_folder(folder)
     if recover:
         open_folder(folder)
@@ -71,7 +73,10 @@ def verify_folder(folder: str | Path, progress: bool = False) -> list[EpisodeEnt
         (EPISODE_SUFFIX + RELABEL_SUFFIX, "copy left by an interrupted relabel"),
     ):
         for path in sorted(folder.glob("*" + suffix)):
-            if path.is_file() and not is_locked(path):
-                error = f"{what}; open the folder (grmg data list) to resolve it"
-                entries.append(EpisodeEntry(path, id_of(path, suffix), None, None, None, error))
+            if not path.is_file():
+                continue
+            with claim(path) as held:
+                if held is not None:
+                    error = f"{what}; open the folder (grmg data list) to resolve it"
+                    entries.append(EpisodeEntry(path, id_of(path, suffix), None, None, None, error))
     return sorted(entries, key=lambda e: (e.id, e.path.name))

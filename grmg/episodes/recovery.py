@@ -10,13 +10,13 @@ to the torn record is intact; the frames whose messages on *every* channel survi
 
 from __future__ import annotations
 
-import fcntl
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from grmg.episodes.channels import required_topics
 from grmg.episodes.errors import EpisodeError
+from grmg.episodes.locks import claim
 from grmg.episodes.mcapio import EpisodeMcap, durable_mkdir, fsync_dir, publish
 from grmg.episodes.reader import check_channels, read_episode, scan
 from grmg.episodes.writer import EPISODE_SUFFIX, PARTIAL_SUFFIX, WriterConfig
@@ -31,17 +31,6 @@ class RecoveryResult:
     recovered: Path | None  # the new episode, or None when nothing was recoverable
     frames: int  # frames in the recovered episode
     reason: str  # what happened, also written to <quarantined>.reason.txt
-
-
-def is_locked(path: Path) -> bool:
-    """True while a live EpisodeWriter holds the file (a killed one's lock is gone)."""
-    with open(path, "rb") as fh:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return True
-        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
-        return False
 
 
 def quarantine(path: Path, reason: str) -> Path:
@@ -64,12 +53,22 @@ def quarantine(path: Path, reason: str) -> Path:
 
 
 def recover_partial(path: str | Path, config: WriterConfig | None = None) -> RecoveryResult:
-    """Recover the complete frames of one partial file, then quarantine the partial (see module doc)."""
+    """Recover the complete frames of one partial file, then quarantine the partial (see module doc).
+    The partial's lock is held throughout, so a live writer's file is refused and two processes
+    opening the folder at once never both work on one file."""
     path = Path(path)
     if not path.name.endswith(PARTIAL_SUFFIX):
         raise ValueError(f"{path}: not a {PARTIAL_SUFFIX} file")
-    if is_locked(path):
-        raise EpisodeError(path, "still being recorded by a live writer (file is locked)")
+    with claim(path) as held:
+        if held is None:
+            if not path.exists():
+                raise FileNotFoundError(f"{path}: no such file (saved, discarded or recovered meanwhile)")
+            raise EpisodeError(path, "still being recorded by a live writer (file is locked)")
+        return _recover_claimed(path, config)
+
+
+def _recover_claimed(path: Path, config: WriterConfig | None) -> RecoveryResult:
+    """``recover_partial`` for a partial whose lock the caller holds."""
 
     def give_up(reason: str) -> RecoveryResult:
         return RecoveryResult(path, quarantine(path, f"not recovered: {reason}"), None, 0, reason)
@@ -119,9 +118,11 @@ def recover_partial(path: str | Path, config: WriterConfig | None = None) -> Rec
 
 
 def recover_folder(folder: str | Path) -> list[RecoveryResult]:
-    """Recover every partial in a folder that no live writer holds: call when opening a recordings folder."""
+    """Recover every partial in a folder that no live writer holds: call when opening a recordings folder.
+    Partials that a live writer holds, or that are saved or discarded while we look, are left alone."""
     results = []
     for partial in sorted(Path(folder).glob("*" + PARTIAL_SUFFIX)):
-        if not is_locked(partial):
-            results.append(recover_partial(partial))
+        with claim(partial) as held:
+            if held is not None:
+                results.append(_recover_claimed(partial, None))
     return results

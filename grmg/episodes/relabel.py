@@ -7,8 +7,8 @@ read (only the chunks around them are compressed again), then fsyncs it, checks 
 ``read_episode``, and renames it over ``<id>.mcap`` with ``os.replace``. A process killed at any
 moment leaves either the old file or the new one, complete; a leftover ``.relabel`` copy is removed
 (or quarantined, if its original has vanished) by ``clean_relabel_leftovers`` when the folder is
-next opened. While it is being written the copy holds an exclusive ``flock``, so a concurrent open of
-the folder never removes a live copy.
+next opened. From its creation to its rename the copy holds an exclusive ``flock``
+(``locks.create_locked``), so a concurrent open of the folder never removes a live copy.
 
 ``task`` is kept as it is: it names what the episode *does* (what the expert was asked to do, what a
 success predicate checked), which a change of wording does not change; clearing the text of a
@@ -17,7 +17,6 @@ success predicate checked), which a change of wording does not change; clearing 
 
 from __future__ import annotations
 
-import fcntl
 import os
 from pathlib import Path
 from typing import BinaryIO
@@ -29,9 +28,10 @@ from mcap.writer import CompressionType, Writer
 from grmg.episodes.errors import EpisodeError
 from grmg.episodes.labels import validate_label
 from grmg.episodes.layout import RELABEL_SUFFIX, episode_path
+from grmg.episodes.locks import claim, create_locked
 from grmg.episodes.mcapio import fsync_dir
 from grmg.episodes.reader import PARSE_ERRORS, read_episode, read_meta
-from grmg.episodes.recovery import is_locked, quarantine
+from grmg.episodes.recovery import quarantine
 from grmg.episodes.schema import METADATA_NAME, EpisodeMeta
 from grmg.episodes.writer import WriterConfig
 
@@ -84,14 +84,13 @@ def _open_locked(tmp: Path, original: Path) -> BinaryIO:
     """Create the relabel copy and lock it; a stale copy from a killed relabel is removed first."""
     for _ in range(2):
         try:
-            fh = open(tmp, "xb")  # noqa: SIM115 -- closed by relabel
+            return create_locked(tmp)
         except FileExistsError:
-            if is_locked(tmp):
-                raise EpisodeError(original, "is being relabelled by another process right now") from None
-            tmp.unlink()  # a killed relabel's copy: the original is intact, the copy is worthless
-            continue
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        return fh
+            with claim(tmp) as stale:
+                if stale is None and tmp.exists():
+                    raise EpisodeError(original, "is being relabelled by another process right now") from None
+                if stale is not None:
+                    tmp.unlink()  # a killed relabel's copy: the original is intact, the copy is worthless
     raise EpisodeError(original, f"cannot create {tmp.name}: it keeps reappearing")
 
 
@@ -134,16 +133,19 @@ def clean_relabel_leftovers(folder: str | Path) -> list[str]:
     returns one line per file handled. Copies held by a live relabel are left alone."""
     notes = []
     for tmp in sorted(Path(folder).glob("*" + RELABEL_SUFFIX)):
-        if not tmp.is_file() or is_locked(tmp):
+        if not tmp.is_file():
             continue
-        original = tmp.with_name(tmp.name[: -len(RELABEL_SUFFIX)])
-        if original.is_file():
-            tmp.unlink()
-            notes.append(f"removed {tmp.name}: a relabel was interrupted; {original.name} is unchanged")
-        else:
-            reason = f"a relabel was interrupted and {original.name} is gone: this may be the only copy"
-            target = quarantine(tmp, reason)
-            notes.append(f"quarantined {tmp.name} to {target}: {reason}")
+        with claim(tmp) as held:
+            if held is None:
+                continue
+            original = tmp.with_name(tmp.name[: -len(RELABEL_SUFFIX)])
+            if original.is_file():
+                tmp.unlink()
+                notes.append(f"removed {tmp.name}: a relabel was interrupted; {original.name} is unchanged")
+            else:
+                reason = f"a relabel was interrupted and {original.name} is gone: this may be the only copy"
+                target = quarantine(tmp, reason)
+                notes.append(f"quarantined {tmp.name} to {target}: {reason}")
     if notes:
         fsync_dir(Path(folder))
     return notes

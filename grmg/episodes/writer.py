@@ -4,13 +4,13 @@ Crash safety is the point of this module (issue 3): the metadata record goes fir
 and are flushed *and fsynced* at least every ``flush_every_s`` of wall time or ``flush_every_frames``
 frames, so a process killed mid-episode loses at most the last chunk. The finished file only appears
 under its final name through an atomic rename after a final fsync, so a ``*.mcap`` file is always
-complete; anything still named ``*.mcap.partial`` is left for ``recovery.recover_partial``. While
-recording, the partial file holds an exclusive ``flock`` so that recovery never touches a live file.
+complete; anything still named ``*.mcap.partial`` is left for ``recovery.recover_partial``. From the
+instant the partial appears until it is renamed into place or unlinked, the writer holds its
+exclusive ``flock`` (``locks.create_locked``), so a listing or a recovery pass never touches a live file.
 """
 
 from __future__ import annotations
 
-import fcntl
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +19,7 @@ from types import TracebackType
 import numpy as np
 
 from grmg.episodes.codec import ObservationLike, encode_step
+from grmg.episodes.locks import create_locked
 from grmg.episodes.mcapio import EpisodeMcap, fsync_dir, publish
 from grmg.episodes.schema import EpisodeMeta
 
@@ -51,8 +52,7 @@ class EpisodeWriter:
         self.partial_path = self.folder / f"{meta.id}{PARTIAL_SUFFIX}"
         if self.path.exists():
             raise FileExistsError(f"{self.path} already exists; episode ids must be unique")
-        self._fh = open(self.partial_path, "xb")  # noqa: SIM115 -- lives as long as the writer
-        fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        self._fh = create_locked(self.partial_path)  # held as long as the writer lives
         fsync_dir(self.folder)
         self._start_ns = time.time_ns()
         self._mcap = EpisodeMcap(self._fh, meta, config.chunk_size)
@@ -91,22 +91,28 @@ class EpisodeWriter:
         self._last_sync = time.monotonic()
 
     def save(self, success: bool | None = None, interrupted: bool = False) -> Path:
-        """Finalise and atomically publish ``<id>.mcap``; returns its path."""
+        """Finalise and atomically publish ``<id>.mcap``; returns its path. The lock is released only
+        after the rename, so nobody sees the finished partial as an abandoned one."""
         self._check_open()
         if self._frames == 0:
             raise ValueError(f"{self.partial_path}: cannot save an episode with no frames; discard() it")
         self.meta = self.meta.with_(success=success, interrupted=interrupted)
         self._mcap.finish(self.meta)
-        self._close()
-        publish(self.partial_path, self.path)
+        try:
+            publish(self.partial_path, self.path)
+        finally:
+            self._close()
         return self.path
 
     def discard(self) -> None:
-        """Throw the recording away on purpose (e.g. the operator pressed "discard")."""
+        """Throw the recording away on purpose (e.g. the operator pressed "discard"); the file is
+        unlinked before the lock is released."""
         self._check_open()
-        self._close()
-        self.partial_path.unlink()
-        fsync_dir(self.folder)
+        try:
+            self.partial_path.unlink()
+            fsync_dir(self.folder)
+        finally:
+            self._close()
 
     def _close(self) -> None:
         self._closed = True
