@@ -7,7 +7,7 @@ import json
 
 import pytest
 from test_episodes import make_meta, sim_frames, write
-from test_video import write_video
+from test_video import png_claiming, write_video
 
 from grmg.cli import main
 from grmg.episodes import read_episode
@@ -112,3 +112,10 @@ def test_import_video(capsys, tmp_path):
     assert "bad.webm" in user_error(
         capsys, "data", "import-video", str(tmp_path / "bad.webm"), "--text", "x", "--out", str(out_dir)
     )
+    bombs = tmp_path / "bombs"
+    bombs.mkdir()
+    png_claiming(bombs / "f0.png", 100000, 100000)
+    message = user_error(capsys, "data", "import-video", str(bombs), "--text", "x", "--out", str(out_dir))
+    assert message.startswith(f"grmg data import-video: {bombs / 'f0.png'}: claims 100000x100000 pixels")
+    message = user_error(capsys, "data", "import-video", str(clip), "--text", "x", "--out", str(clip))
+    assert message == f"grmg data import-video: {clip}: is a file, not a folder; episodes are written into a folder"

@@ -3,6 +3,8 @@ no_action episodes, and the clear errors for inputs that cannot become one."""
 
 from __future__ import annotations
 
+import struct
+import zlib
 from pathlib import Path
 
 import cv2
@@ -10,6 +12,7 @@ import numpy as np
 import pytest
 
 from grmg.episodes import import_video, list_episodes, read_episode
+from grmg.episodes.image_header import header_size
 
 W, H = 96, 64  # landscape: the centre crop keeps the middle 64 columns
 
@@ -130,3 +133,53 @@ def test_inputs_that_cannot_become_an_episode(tmp_path):
     with pytest.raises(ValueError, match="fps"):
         import_video(good, "ok", out, fps=-1)
     assert no_files_written(out)
+
+
+def png_claiming(path: Path, width: int, height: int) -> Path:
+    """A well-formed PNG header (CRCs right) that claims ``width`` x ``height``, with a few bytes of data."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    body = chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 1000)) + chunk(b"IEND", b"")
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body)
+    return path
+
+
+def jpeg_claiming(path: Path, width: int, height: int) -> Path:
+    """A real JPEG whose start-of-frame segment is rewritten to claim ``width`` x ``height``."""
+    data = bytearray(cv2.imencode(".jpg", frame(0))[1].tobytes())
+    sof = data.index(b"\xff\xc0")
+    data[sof + 5 : sof + 9] = struct.pack(">HH", height, width)
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_header_sizes_are_read_without_decoding(tmp_path):
+    for ext in (".png", ".jpg"):
+        cv2.imwrite(str(tmp_path / f"real{ext}"), frame(0))
+        assert header_size(tmp_path / f"real{ext}") == (W, H)
+    assert header_size(jpeg_claiming(tmp_path / "big.jpg", 60000, 50000)) == (60000, 50000)
+    (tmp_path / "junk.png").write_bytes(b"not a png at all")
+    assert header_size(tmp_path / "junk.png") is None
+
+
+def test_decompression_bombs_are_refused_by_name_before_decoding(tmp_path):
+    out = tmp_path / "rec"
+    for name, make in (("bomb.png", png_claiming), ("bomb.jpg", jpeg_claiming)):
+        folder = tmp_path / name.replace(".", "_")
+        folder.mkdir()
+        cv2.imwrite(str(folder / "a.png"), frame(0))
+        make(folder / name, 100000 if name.endswith("png") else 60000, 60000)
+        with pytest.raises(ValueError, match=rf"{name}: claims \d+x60000 pixels, more than"):
+            import_video(folder, "open the drawer", out)
+        assert no_files_written(out)
+
+
+def test_output_folder_that_is_a_file_is_named(tmp_path):
+    taken = tmp_path / "taken"
+    taken.write_text("a file, not a folder")
+    with pytest.raises(NotADirectoryError, match=rf"{taken}: is a file, not a folder"):
+        import_video(write_video(tmp_path / "ok.mp4", "mp4v", n=2), "wave", taken)
+    assert taken.read_text() == "a file, not a folder"

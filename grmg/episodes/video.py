@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from grmg.episodes.image_header import check_pixels, header_size
 from grmg.episodes.labels import validate_label
 from grmg.episodes.schema import EpisodeMeta, new_episode_id
 from grmg.episodes.writer import EpisodeWriter
@@ -73,7 +74,13 @@ def image_files(folder: Path) -> list[Path]:
 
 def _read_images(files: list[Path]) -> Iterator[np.ndarray]:
     for path in files:
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        size = header_size(path)
+        if size is not None:
+            check_pixels(path, *size)  # before decoding: the header may promise gigabytes
+        try:
+            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        except cv2.error as e:  # OpenCV's own limits, for a header we could not read
+            raise ValueError(f"{path}: cannot decode this image ({str(e).strip().splitlines()[-1]})") from None
         if bgr is None:
             raise ValueError(f"{path}: cannot decode this image")
         yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
@@ -87,6 +94,11 @@ def _open_video(path: Path) -> tuple[cv2.VideoCapture, float]:
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise ValueError(f"{path}: OpenCV cannot open this video (corrupt, or a codec it lacks)")
+    try:
+        check_pixels(path, int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    except ValueError:
+        capture.release()
+        raise
     return capture, float(capture.get(cv2.CAP_PROP_FPS))
 
 

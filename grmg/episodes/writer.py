@@ -47,6 +47,8 @@ class EpisodeWriter:
         self.meta = meta
         self.config = config
         self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise NotADirectoryError(f"{self.folder}: is a file, not a folder; episodes are written into a folder")
         self.folder.mkdir(parents=True, exist_ok=True)
         self.path = self.folder / f"{meta.id}{EPISODE_SUFFIX}"
         self.partial_path = self.folder / f"{meta.id}{PARTIAL_SUFFIX}"
