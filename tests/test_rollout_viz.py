@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 import rerun as rr
 from _tiny_agent import IMAGE_SIZE, TinyModels, rrd_entities, rrd_rows, train_tiny
+from workbench_helpers import wait_for
 
 from grmg.cli import main
 from grmg.episodes import read_episode
@@ -184,9 +186,42 @@ def test_serve_opens_a_loopback_web_viewer() -> None:
     assert viewer.process.poll() is not None
 
 
-def test_viz_serve_streams_until_ctrl_c(models: TinyModels) -> None:
-    path = sorted(models.data.glob("*.mcap"))[0]
-    cmd = [sys.executable, "-m", "grmg.cli", "viz", str(path), "--serve"]
+def _children(pid: int) -> set[int]:
+    """The live processes whose parent is ``pid``, from /proc."""
+    kids = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.add(int(stat.parent.name))
+    return kids
+
+
+def _group_alive(pgid: int) -> bool:
+    """Whether any live (not zombie) process is in process group ``pgid``."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            return True
+    return False
+
+
+@pytest.mark.parametrize(
+    ("command", "stop"),
+    [("viz", signal.SIGINT), ("viz", signal.SIGTERM), ("rollout", signal.SIGTERM)],
+    ids=["viz-sigint", "viz-sigterm", "rollout-sigterm"],
+)
+def test_serve_streams_until_stopped_and_takes_its_viewer_down(models: TinyModels, command: str, stop: int) -> None:
+    if command == "viz":
+        args = ["viz", str(sorted(models.data.glob("*.mcap"))[0])]
+    else:
+        args = ["rollout", *agent_args(models), "--task", "open_drawer", "--max-steps", "2"]
+    cmd = [sys.executable, "-m", "grmg.cli", *args, "--serve"]
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=Path(__file__).parents[1]
     )
@@ -194,18 +229,26 @@ def test_viz_serve_streams_until_ctrl_c(models: TinyModels) -> None:
         lines = []
         while not (lines and lines[-1].startswith("serving")):
             line = proc.stdout.readline()
-            assert line, f"grmg viz --serve ended early: {lines}"
+            assert line, f"grmg {command} --serve ended early: {lines}"
             lines.append(line.strip())
         url = next(x for x in lines if x.startswith("Rerun web viewer: ")).split(": ", 1)[1]
         assert url.startswith("http://127.0.0.1:")
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200
-        proc.send_signal(signal.SIGINT)
+        servers = _children(proc.pid)  # `python -m rerun`, each the leader of its own process group
+        assert servers and all(_group_alive(pid) for pid in servers)
+        proc.send_signal(stop)
         assert proc.wait(30) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    try:
+        for pid in servers:  # the viewer binary and its parent, stopped by the command on its way out
+            wait_for(lambda pid=pid: not _group_alive(pid), f"Rerun server group {pid} to exit after {command}")
+    finally:
+        for pid in filter(_group_alive, servers):  # never leave a failed run's servers behind
+            os.killpg(pid, signal.SIGKILL)
 
 
 def test_help_stays_free_of_torch_and_rerun() -> None:

@@ -130,7 +130,8 @@ class Workbench:
         self.server.stop()
 
     def serve(self) -> None:
-        """Run until Ctrl+C (what `grmg workbench` does)."""
+        """Run until Ctrl+C, or SIGTERM once ``grmg.signals.sigterm_as_interrupt`` is installed (what
+        `grmg workbench` does)."""
         self.start()
         print(f"GR-MG workbench: open {self.url} in a browser (recordings in {self.config.recordings}/).")
         print("Press Ctrl+C to stop.", flush=True)

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from grmg.signals import sigterm_as_interrupt
+
 
 def _run(args: argparse.Namespace) -> int:
     from grmg.sim.variants import get_variant
@@ -13,6 +15,7 @@ def _run(args: argparse.Namespace) -> int:
     from workbench.config import WorkbenchConfig
     from workbench.server import PortInUseError
 
+    sigterm_as_interrupt()  # stopping the service saves a running recording as interrupted, as Ctrl+C does
     try:
         variant = get_variant(args.variant).name
     except ValueError as e:
@@ -36,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Start the workbench's web server and print its URL. In the browser: drag the gizmo to move "
         "the arm, Record / Save / Discard episodes with or without an instruction, replay, relabel and delete "
         "them, upload text-labelled videos, and run a trained GR-MG agent (Run policy; Take over records a "
-        "correction). Ctrl+C stops it (a running recording is saved, marked interrupted).",
+        "correction). Ctrl+C or SIGTERM stops it (a running recording is saved, marked interrupted).",
     )
     p.add_argument(
         "--recordings", default="recordings", help="episode folder to record into and browse (default recordings)"

@@ -30,23 +30,32 @@ UPLOAD_PART = 512 * 1024  # bytes per upload part (the web client uses the same 
 
 
 def uuid_of(handle: Any) -> str:
-    return handle._impl.uuid
+    """A GUI element's uuid: from its server-side handle, or the uuid itself (``ScriptedTab.find``)."""
+    return handle if isinstance(handle, str) else handle._impl.uuid
 
 
 class ScriptedTab:
     def __init__(
-        self, server: viser.ViserServer, host: str = "127.0.0.1", timeout_s: float = 10.0, keep_messages: bool = False
+        self,
+        server: viser.ViserServer | int,
+        host: str = "127.0.0.1",
+        timeout_s: float = 10.0,
+        keep_messages: bool = False,
     ) -> None:
-        before = set(server.get_clients())
+        """Connect to ``server``, or to a server in another process listening on the port ``server``
+        (then the tab keeps messages, to find elements by label, and has no ``client_id``)."""
+        remote = isinstance(server, int)
+        before = set() if remote else set(server.get_clients())
+        port = server if remote else server.get_port()
         self._ws = connect(
-            f"ws://{host}:{server.get_port()}",
+            f"ws://{host}:{port}",
             subprotocols=[f"viser-v{viser.__version__}"],
             max_size=None,
             open_timeout=timeout_s,
         )
         self.received_bytes = 0
         self.received_frames = 0
-        self.keep_messages = keep_messages
+        self.keep_messages = keep_messages or remote
         self.messages: list[dict[str, Any]] = []  # decoded server messages, with keep_messages
         self._reader = threading.Thread(target=self._drain, name="scripted-tab", daemon=True)
         self._reader.start()
@@ -64,6 +73,9 @@ class ScriptedTab:
                 "up_direction": [0.0, 0.0, 1.0],
             }
         )
+        self.client_id: int | None = None
+        if remote:
+            return
         deadline = time.monotonic() + timeout_s
         while not (new := set(server.get_clients()) - before):
             if time.monotonic() > deadline:
@@ -84,6 +96,17 @@ class ScriptedTab:
                     self.messages.extend(window["messages"])
         except ConnectionClosed:
             pass
+
+    def find(self, message_type: str, label: str, timeout_s: float = 30.0) -> str:
+        """The uuid of the GUI element of this type and label the server created for this tab, once
+        it has been sent: how a tab on a server in another process finds its buttons."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for m in list(self.messages):
+                if m["type"] == message_type and m.get("props", {}).get("label") == label:
+                    return m["uuid"]
+            time.sleep(0.05)
+        raise TimeoutError(f"the server sent no {message_type} labelled {label!r}")
 
     def gui_updates(self, handle: Any) -> list[dict[str, Any]]:
         """Every property update of a GUI element this tab was sent, oldest first."""

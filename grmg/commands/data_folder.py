@@ -13,6 +13,8 @@ from collections import Counter
 from dataclasses import asdict
 from pathlib import Path
 
+from grmg.signals import sigterm_as_interrupt
+
 ANNOTATION_ORDER = ("full", "no_text", "no_action")
 INSTRUCTION_WIDTH = 48
 USER_ERRORS = (ValueError, OSError)  # EpisodeError is a ValueError; missing files and folders are OSErrors
@@ -132,6 +134,7 @@ def _cmd_trash(args: argparse.Namespace) -> int:
 def _cmd_import_video(args: argparse.Namespace) -> int:
     from grmg.episodes.video import import_video
 
+    sigterm_as_interrupt()  # a stopped import discards its half-written episode, as Ctrl+C does
     try:
         path = import_video(
             Path(args.file),

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+
+from grmg.signals import sigterm_as_interrupt
 from pathlib import Path
 
 _DESCRIPTION = """\
@@ -59,6 +61,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         bar.update(report.episodes - bar.n)
         bar.set_postfix(frames=report.frames, failed=report.failures_discarded)
 
+    sigterm_as_interrupt()  # a stopped job discards the episode in progress, as Ctrl+C does
     try:
         report = generate(config, on_episode=progress)
     except KeyboardInterrupt:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from grmg.signals import sigterm_as_interrupt
+
 
 def add_output_options(p: argparse.ArgumentParser) -> None:
     out = p.add_mutually_exclusive_group()
@@ -21,9 +23,11 @@ def check_output(args: argparse.Namespace, command: str) -> None:
 
 
 def open_output(args: argparse.Namespace, app: str, recording_id: str):
-    """The recording (``grmg.viz.sinks.Output``); prints the viewer's address when serving."""
+    """The recording (``grmg.viz.sinks.Output``); prints the viewer's address when serving. From here
+    on SIGTERM stops the command as Ctrl+C does, taking the served viewer down with it."""
     from grmg.viz.sinks import open_output as open_sink
 
+    sigterm_as_interrupt()
     out = open_sink(app, recording_id, args.save, args.grpc_port, args.web_port)
     if out.viewer is not None:
         print(f"Rerun web viewer: {out.viewer.web_url}", flush=True)
