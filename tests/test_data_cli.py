@@ -45,7 +45,7 @@ def test_list_text_and_json(capsys, folder):
     assert code == 0 and len(lines) == 4
     a, b, junk, footer = lines
     assert a.split()[:5] == ["ep-a", "full", "open", "the", "drawer"]
-    assert "6 frames" in a and "0.6s" in a and "variant B" in a and "expert" in a and "success yes" in a
+    assert "6 frames" in a and "0.6s" in a and "variant B  arm    expert" in a and "success yes" in a
     assert "recovered no" in a
     assert b.split()[:3] == ["ep-b", "no_text", "—"] and "play" in b and "success ?" in b
     assert junk.startswith("junk") and "BAD: not an MCAP file (bad magic)" in junk
@@ -56,6 +56,19 @@ def test_list_text_and_json(capsys, folder):
     assert rows["ep-a"]["meta"]["instruction"] == "open the drawer" and rows["ep-a"]["frames"] == 6
     assert rows["ep-b"]["meta"]["success"] is None and rows["junk"]["meta"] is None
     assert "bad magic" in rows["junk"]["error"]
+
+
+def test_list_and_verify_escape_control_characters_in_names(capsys, folder):
+    (folder / "evil\x1b]0;pwned\x07\tname\nx.mcap").write_bytes((folder / "ep-a.mcap").read_bytes())
+    shown = r"evil\x1b]0;pwned\x07\tname\nx"  # what the terminal gets: one line, escapes spelled out
+    _, out, _ = run(capsys, "data", "list", str(folder))
+    lines = out.splitlines()
+    assert len(lines) == 4 and not any(c in out for c in "\x1b\x07\t")
+    (evil,) = [x for x in lines if x.startswith(shown + "  full ")]
+    assert "BAD: file name says id" in evil
+    assert lines[0].index(" full ") == evil.index(" full ")  # the columns line up
+    _, out, _ = run(capsys, "data", "verify", str(folder))
+    assert not any(c in out for c in "\x1b\x07\t") and f"BAD  {shown}.mcap: file name says id" in out
 
 
 def test_verify_exit_codes(capsys, folder):

@@ -272,6 +272,22 @@ def test_upload_video_becomes_a_no_action_episode(bench, tab, tmp_path):
     assert len(ep) == 12 and ep.actions is None and ep.images["static"].shape[1:] == (128, 128, 3)
 
 
+def test_upload_names_never_become_server_paths(bench, tab, tmp_path):
+    """An upload's name comes from the browser: ``..``, separators and control characters must not
+    reach the filesystem as a path, and no notification shows the server's temporary file."""
+    tab.keep_messages = True
+    tab.set_value(bench.upload.text, "wave")
+    wait_for(lambda: bench.upload.text.value == "wave", "the video instruction")
+    cases = [("..", "'..' is not a supported video"), ("../../evil.mp4", "'../../evil.mp4': OpenCV cannot open")]
+    for k, (name, expected) in enumerate(cases, start=1):
+        tab.upload(bench.upload.button, name, b"not a video at all")
+        wait_for(lambda k=k: len(_notes(tab)) >= k, f"the refusal of {name!r}")
+        body = _notes(tab)[k - 1]["props"]["body"]
+        assert expected in body and "grmg-upload-" not in body, body
+    assert not _episodes(bench) and not (tmp_path / "evil.mp4").exists()
+    assert sorted(p.name for p in bench.config.recordings.iterdir()) == []
+
+
 def test_startup_errors_name_the_port_or_the_folder(tmp_path):
     not_a_folder = tmp_path / "recordings"
     not_a_folder.write_text("oops")

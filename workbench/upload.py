@@ -2,7 +2,9 @@
 
 The browser sends the file's bytes over the websocket; they are written to a temporary file with the
 upload's extension (the importer picks its reader by it) and handed to
-``grmg.episodes.video.import_video``, which crops and resizes the frames like our cameras. A video
+``grmg.episodes.video.import_video``, which crops and resizes the frames like our cameras. The
+upload's name comes from the browser, so it is never used as a path (``..``, ``a/b``): the temporary
+file is ``upload.<ext>``, and messages name the upload, not the server's temporary file. A video
 needs its instruction (an episode with neither actions nor text is useless), so it is asked for
 first; when it is one of a task's phrasings the episode also names the task.
 """
@@ -10,20 +12,23 @@ first; when it is one of a task's phrasings the episode also names the task.
 from __future__ import annotations
 
 import tempfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import viser
 
-from grmg.episodes.video import import_video
+from grmg.episodes.video import VIDEO_EXTENSIONS, import_video
 from workbench.browser import EpisodeBrowser
 from workbench.labels import match_task
 from workbench.ui import Ui
 
 
-def safe_name(name: str) -> str:
-    """The upload's base name, reduced to characters that are safe in a file name."""
-    base = Path(name.replace("\\", "/")).name
-    return "".join(c if c.isalnum() or c in "._-" else "_" for c in base) or "upload"
+def video_suffix(name: str) -> str:
+    """The upload's extension, lower-cased, when the importer reads it; ValueError naming the upload
+    otherwise."""
+    suffix = PurePosixPath(name.replace("\\", "/")).suffix.lower()
+    if suffix not in VIDEO_EXTENSIONS:
+        raise ValueError(f"{name!r} is not a supported video ({', '.join(VIDEO_EXTENSIONS)})")
+    return suffix
 
 
 class UploadPanel:
@@ -42,10 +47,14 @@ class UploadPanel:
         text = self.text.value.strip()
         if not text:
             raise ValueError(f"type the video's instruction first, then upload {upload.name!r} again")
+        suffix = video_suffix(upload.name)
         with tempfile.TemporaryDirectory(prefix="grmg-upload-") as tmp:
-            source = Path(tmp) / safe_name(upload.name)
+            source = Path(tmp) / f"upload{suffix}"
             source.write_bytes(upload.content)
-            path = import_video(source, text, self.folder, image_size=self.image_size, task=match_task(text))
+            try:
+                path = import_video(source, text, self.folder, image_size=self.image_size, task=match_task(text))
+            except (ValueError, OSError) as e:  # the importer names its source: the server's temporary file
+                raise ValueError(str(e).replace(str(source), repr(upload.name))) from None
         episode_id = path.name.removesuffix(".mcap")
         self.browser.refresh(select=None)
         self.status.say(f"Imported {upload.name!r} as {episode_id} (no_action, '{text}').")

@@ -2,6 +2,8 @@
 
 User errors (a bad id, a label that is too long, a file that does not decode, a missing folder) end
 with a one-line message naming the file, id or value and exit status 1 or 2, never a traceback.
+Names and texts read from the folder are printed through ``terminal.printable``, so a file name with
+an escape sequence or a tab cannot reach the terminal or break the columns.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from collections import Counter
 from dataclasses import asdict
 from pathlib import Path
 
+from grmg.commands.terminal import printable
 from grmg.signals import sigterm_as_interrupt
 
 ANNOTATION_ORDER = ("full", "no_text", "no_action")
@@ -41,19 +44,20 @@ def _yes_no(value: bool | None) -> str:
 
 def _entry_line(entry, id_width: int) -> str:
     m = entry.meta
+    entry_id = printable(entry.id)
     if m is None:
-        return f"{entry.id:{id_width}s}  BAD: {entry.error}"
-    text = m.instruction or "—"
+        return f"{entry_id:{id_width}s}  BAD: {printable(entry.error)}"
+    text = printable(m.instruction) or "—"
     if len(text) > INSTRUCTION_WIDTH:
         text = text[: INSTRUCTION_WIDTH - 1] + "…"
     frames = "?" if entry.frames is None else str(entry.frames)
     duration = "?" if entry.duration_s is None else f"{entry.duration_s:.1f}s"
     line = (
-        f"{entry.id:{id_width}s}  {m.annotation:9s}  {text:{INSTRUCTION_WIDTH}s}  {frames:>5s} frames  {duration:>7s}  "
-        f"variant {m.variant or '—'}  {m.source:6s}  success {_yes_no(m.success):3s}  "
+        f"{entry_id:{id_width}s}  {m.annotation:9s}  {text:{INSTRUCTION_WIDTH}s}  {frames:>5s} frames  {duration:>7s}  "
+        f"variant {printable(m.variant) or '—'}  {m.embodiment:5s}  {m.source:6s}  success {_yes_no(m.success):3s}  "
         f"recovered {_yes_no(m.recovered)}"
     )
-    return f"{line}  BAD: {entry.error}" if entry.error else line
+    return f"{line}  BAD: {printable(entry.error)}" if entry.error else line
 
 
 def _footer(entries: list) -> str:
@@ -68,7 +72,7 @@ def _print_entries(entries: list, as_json: bool) -> None:
     if as_json:
         print(json.dumps([_entry_json(e) for e in entries], indent=1, ensure_ascii=False))
         return
-    id_width = max((len(e.id) for e in entries), default=0)
+    id_width = max((len(printable(e.id)) for e in entries), default=0)
     for entry in entries:
         print(_entry_line(entry, id_width))
     print(_footer(entries))
@@ -82,7 +86,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
             entries = list_trash(args.dir)
         else:
             for note in open_folder(args.dir):
-                print(note, file=sys.stderr)
+                print(printable(note), file=sys.stderr)
             entries = list_episodes(args.dir, recover=False)
     except USER_ERRORS as e:
         raise _fail("list", e) from None
@@ -101,7 +105,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         _print_entries(entries, as_json=True)
     else:
         for entry in entries:
-            print(f"BAD  {entry.path.name}: {entry.error}" if entry.error else f"ok   {entry.path.name}")
+            name = printable(entry.path.name)
+            print(f"BAD  {name}: {printable(entry.error)}" if entry.error else f"ok   {name}")
         print(_footer(entries))
     return 1 if any(e.error for e in entries) else 0
 

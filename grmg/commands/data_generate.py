@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from grmg.signals import sigterm_as_interrupt
-from pathlib import Path
 
 _DESCRIPTION = """\
 Write scripted-expert episodes into DIR, one MCAP file each (recordings/README.md).
