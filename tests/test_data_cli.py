@@ -1,4 +1,4 @@
-"""`grmg data list | verify | label | trash | restore | import-video` through `grmg.cli.main`: output,
+"""`grmg data list | stats | verify | label | trash | restore | import-video` through `grmg.cli.main`: output,
 exit codes, and one-line errors (never a traceback) for user mistakes."""
 
 from __future__ import annotations
@@ -69,6 +69,35 @@ def test_list_and_verify_escape_control_characters_in_names(capsys, folder):
     assert lines[0].index(" full ") == evil.index(" full ")  # the columns line up
     _, out, _ = run(capsys, "data", "verify", str(folder))
     assert not any(c in out for c in "\x1b\x07\t") and f"BAD  {shown}.mcap: file name says id" in out
+
+
+def test_stats_per_task_annotation_variant_embodiment_and_source(capsys, folder, tmp_path):
+    code, out, _ = run(
+        capsys, "data", "import-video", str(write_video(tmp_path / "clip.avi", "MJPG", n=4)), "--text", "wave",
+        "--out", str(folder), "--fps", "8", "--quiet",
+    )  # fmt: skip
+    (folder / "junk.mcap").write_bytes(b"junk" * 10)
+    code, out, _ = run(capsys, "data", "stats", str(folder), "--json")
+    stats = json.loads(out)
+    assert code == 0 and (stats["episodes"], stats["frames"], stats["bad"]) == (3, 16, 1)
+    assert stats["duration_s"] == pytest.approx(0.6 + 0.6 + 0.5)
+    by = stats["by"]
+    assert by["task"] == {
+        "open_drawer": {"episodes": 2, "frames": 12, "duration_s": pytest.approx(1.2)},
+        "—": {"episodes": 1, "frames": 4, "duration_s": pytest.approx(0.5)},
+    }
+    assert {k: v["episodes"] for k, v in by["annotation"].items()} == {"full": 1, "no_action": 1, "no_text": 1}
+    assert {k: v["frames"] for k, v in by["variant"].items()} == {"A": 6, "B": 6, "—": 4}
+    assert {k: v["episodes"] for k, v in by["embodiment"].items()} == {"arm": 2, "video": 1}
+    assert {k: v["episodes"] for k, v in by["source"].items()} == {"expert": 1, "import": 1, "play": 1}
+
+    code, out, _ = run(capsys, "data", "stats", str(folder))
+    lines = out.splitlines()
+    assert code == 0 and lines[0].startswith("3 episodes, 16 frames, 1.7 s (0.0 min); 1 bad file not counted")
+    assert lines[2].split() == ["task", "episodes", "frames", "duration"]
+    assert lines[3].split() == ["open_drawer", "2", "12", "1.2", "s"]
+    assert ["embodiment", "episodes", "frames", "duration"] in [x.split() for x in lines]
+    assert str(folder / "nope") in user_error(capsys, "data", "stats", str(folder / "nope"))
 
 
 def test_verify_exit_codes(capsys, folder):

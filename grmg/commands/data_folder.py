@@ -78,18 +78,28 @@ def _print_entries(entries: list, as_json: bool) -> None:
     print(_footer(entries))
 
 
-def _cmd_list(args: argparse.Namespace) -> int:
-    from grmg.episodes.folder import list_episodes, list_trash, open_folder
+def open_and_list(folder: str, action: str) -> list:
+    """Open the folder (its notes on stderr: partials recovered, leftovers removed) and list it."""
+    from grmg.episodes.folder import list_episodes, open_folder
 
     try:
-        if args.trash:
-            entries = list_trash(args.dir)
-        else:
-            for note in open_folder(args.dir):
-                print(printable(note), file=sys.stderr)
-            entries = list_episodes(args.dir, recover=False)
+        for note in open_folder(folder):
+            print(printable(note), file=sys.stderr)
+        return list_episodes(folder, recover=False)
     except USER_ERRORS as e:
-        raise _fail("list", e) from None
+        raise _fail(action, e) from None
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from grmg.episodes.folder import list_trash
+
+    if args.trash:
+        try:
+            entries = list_trash(args.dir)
+        except USER_ERRORS as e:
+            raise _fail("list", e) from None
+    else:
+        entries = open_and_list(args.dir, "list")
     _print_entries(entries, args.json)
     return 0
 
