@@ -15,11 +15,12 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
+from test_episodes import make_meta, sim_frames, write
 from workbench_helpers import controlling_tab, running_workbench, wait_for
 
 from grmg.cli import main as cli_main
-from grmg.episodes import read_episode, read_meta
-from workbench.browser import option_label
+from grmg.episodes import list_episodes, read_episode, read_meta
+from workbench.browser import details, option_label, table
 from workbench.labels import suggestions
 from workbench.server import PortInUseError, start_server
 from workbench.wsclient import ScriptedTab
@@ -90,8 +91,11 @@ def test_record_with_a_suggested_instruction_and_save(bench, tab):
     # The arm followed the gizmo: the last recorded EE position is at the dragged-to target.
     assert np.linalg.norm(ep.states[-1, :3] - target) < 0.01
     assert np.linalg.norm(ep.states[0, :3] - target) > 0.08
-    assert ep.meta.id in bench.status.text and ep.meta.id[:15] in bench.browser.list.content
-    wait_for(lambda: ep.meta.id[:15] in tab.gui_value(bench.browser.list, "_markdown"), "the tab's episode list")
+    # The episode table shows the full id and the length, neither of them wrapped.
+    row = f'| <span style="white-space: nowrap">{ep.meta.id}</span> | full | {phrase} | '
+    row += f'<span style="white-space: nowrap">{len(ep)} fr, {len(ep) / 10:.1f} s</span> |'
+    assert ep.meta.id in bench.status.text and row in bench.browser.list.content
+    wait_for(lambda: row in tab.gui_value(bench.browser.list, "_markdown"), "the tab's episode list")
 
 
 def test_no_text_checkbox_then_discard(bench, tab):
@@ -194,7 +198,7 @@ def test_watchers_are_refused_and_a_closed_controller_leaves_an_interrupted_epis
     late = ScriptedTab(bench.server, keep_messages=True)  # a new tab sees the current state
     wait_for(lambda: bench.arbiter.holder == late.client_id, "the new tab to get control")
     wait_for(lambda: "interrupted" in str(late.gui_value(bench.status.handle, "_markdown")), "the status line")
-    assert meta.id[:15] in late.gui_value(bench.browser.list, "_markdown")
+    assert meta.id in late.gui_value(bench.browser.list, "_markdown")
     late.close()
 
 
@@ -286,6 +290,19 @@ def test_upload_names_never_become_server_paths(bench, tab, tmp_path):
         assert expected in body and "grmg-upload-" not in body, body
     assert not _episodes(bench) and not (tmp_path / "evil.mp4").exists()
     assert sorted(p.name for p in bench.config.recordings.iterdir()) == []
+
+
+def test_texts_from_files_are_shown_literally_never_as_html(bench, tmp_path):
+    """viser renders raw HTML in markdown unsanitised: an instruction or a file name must not become markup."""
+    evil = "<img src=x onerror=alert(1)> | wave"
+    write(bench.config.recordings, make_meta(id="ep-html", instruction=evil), sim_frames(n=2))
+    (bench.config.recordings / "<svg onload=alert(1)>.mcap").write_bytes(b"junk")
+    entries = list_episodes(bench.config.recordings)
+    shown = table(entries) + details(entries[0]) + details(entries[1])
+    assert "<img" not in shown and "<svg" not in shown
+    assert "&lt;img src=x onerror=alert(1)&gt; \\| wave" in shown and "&lt;svg onload=alert(1)&gt;" in shown
+    bench.status.say(f"Imported {evil!r}")
+    assert "<img" not in bench.status.handle.content and bench.status.text == f"Imported {evil!r}"
 
 
 def test_startup_errors_name_the_port_or_the_folder(tmp_path):

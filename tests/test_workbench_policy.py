@@ -106,6 +106,9 @@ def test_stop_an_infeasible_task_and_a_bad_checkpoint(bench, tab, tmp_path):
     tab.click(panel.run)
     wait_for(lambda: "reached Max steps after 5 steps" in bench.status.text, "the agent to stop at Max steps", 60)
     assert bench.session.driver is None and panel.run.disabled is False
+    # The outcome is shown in the Run policy panel itself, not only in the status line at the top.
+    outcome = "**Last run:** reached Max steps after 5 steps."
+    wait_for(lambda: tab.gui_value(panel.info, "_markdown") == outcome, "the outcome in the panel")
     tab.set_value(panel.max_steps, 500)
     wait_for(lambda: panel.max_steps.value == 500, "max steps")
     tab.click(panel.run)
@@ -113,6 +116,7 @@ def test_stop_an_infeasible_task_and_a_bad_checkpoint(bench, tab, tmp_path):
     tab.click(panel.stop)
     wait_for(lambda: "Policy stopped" in bench.status.text, "the stop")
     assert bench.session.driver is None and not bench.session.recorder.active
+    assert panel.info.content.startswith("**Last run:** stopped after ")
 
 
 def test_a_fresh_workbench_runs_the_shipped_checkpoints(tmp_path):

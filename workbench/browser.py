@@ -14,6 +14,7 @@ from collections.abc import Callable
 import viser
 
 from grmg.episodes.folder import EpisodeEntry, list_episodes
+from workbench.markup import nowrap, plain
 from workbench.replay import ReplayPlayer
 from workbench.ui import Ui
 
@@ -38,20 +39,21 @@ def option_label(entry: EpisodeEntry) -> str:
 
 
 def table(entries: list[EpisodeEntry]) -> str:
-    """Markdown table of the newest episodes: annotation, instruction, length, success."""
+    """Markdown table of the newest episodes: full id, annotation, instruction, length, success. The
+    id and the length never wrap (only the instruction may); every text from a file is escaped."""
     if not entries:
         return "No episodes yet: press Record, or upload a video."
     rows = ["| episode | annotation | instruction | length | success |", "|---|---|---|---|---|"]
     for entry in reversed(entries[-TABLE_ROWS:]):
         meta = entry.meta
         if meta is None or entry.error:
-            rows.append(f"| {entry.id} | – | unreadable: {entry.error.replace('|', '/')} | – | – |")
+            rows.append(f"| {nowrap(entry.id)} | – | unreadable: {plain(entry.error)} | – | – |")
             continue
         flags = " (interrupted)" if meta.interrupted else " (recovered)" if meta.recovered else ""
-        text = (meta.instruction or "_no text_").replace("|", "/")
+        text = plain(meta.instruction) if meta.instruction else "_no text_"
         rows.append(
-            f"| {entry.id[:15]}… | {meta.annotation}{flags} | {text} | "
-            f"{entry.frames} fr, {entry.duration_s:.1f} s | {_success(entry)} |"
+            f"| {nowrap(entry.id)} | {meta.annotation}{flags} | {text} | "
+            f"{nowrap(f'{entry.frames} fr, {entry.duration_s:.1f} s')} | {_success(entry)} |"
         )
     more = f"\n\n{len(entries) - TABLE_ROWS} older episodes are in the dropdown." if len(entries) > TABLE_ROWS else ""
     return "\n".join(rows) + more
@@ -60,11 +62,11 @@ def table(entries: list[EpisodeEntry]) -> str:
 def details(entry: EpisodeEntry) -> str:
     meta = entry.meta
     if meta is None or entry.error:
-        return f"**{entry.id}** cannot be replayed: {entry.error}"
+        return f"**{plain(entry.id)}** cannot be replayed: {plain(entry.error)}"
     lines = [
         f"**{meta.id}** — {meta.annotation}, {meta.embodiment}, from {meta.source}",
-        f"Instruction: {meta.instruction or '_none_'}" + (f" (task {meta.task})" if meta.task else ""),
-        f"{entry.frames} frames at {meta.control_hz:g} Hz, variant {meta.variant or '–'}, seed {meta.seed}, "
+        f"Instruction: {plain(meta.instruction) or '_none_'}" + (f" (task {plain(meta.task)})" if meta.task else ""),
+        f"{entry.frames} frames at {meta.control_hz:g} Hz, variant {plain(meta.variant) or '–'}, seed {meta.seed}, "
         f"success {_success(entry)}" + (", interrupted" if meta.interrupted else ""),
     ]
     if meta.embodiment == "arm":

@@ -3,7 +3,8 @@
 Pick the two checkpoints and an instruction, press **Run policy**: the agent (grmg.rollout) becomes
 the session's autopilot, acting once per control step on the rendered cameras, so the 3D view shows
 it work; the panel shows its latest generated goal image and predicted progress. It stops on the
-task's success (when the instruction is one of a task's phrasings), after Max steps, or on **Stop**.
+task's success (when the instruction is one of a task's phrasings), after Max steps, or on **Stop**;
+how the run ended stays in the panel (next to the buttons, where the operator looks) until the next.
 **Take over** hands control to the gizmo mid-rollout at the arm's current pose and, with "Record the
 correction" ticked, starts recording at once, labelled with the instruction: Save in the Record panel
 then keeps the correction as a new teleop episode.
@@ -22,6 +23,7 @@ from grmg.sim.env import Observation
 from grmg.sim.tasks import TASKS, facts_from_world
 from workbench.instruction_field import InstructionField
 from workbench.labels import match_task
+from workbench.markup import plain
 from workbench.record_panel import RecordPanel
 from workbench.session import Session, StepEvent
 from workbench.teleop import TeleopPanel
@@ -105,6 +107,7 @@ class PolicyPanel:
         if self.teleop.gizmo is not None:
             self.teleop.gizmo.visible = True
         self._show_running(False)
+        self.info.content = f"**Last run:** {plain(why)} after {steps} steps."  # why may quote a model error
         self.status.say(f"Policy {why} after {steps} steps.")
 
     def hand_over(self) -> None:
@@ -142,5 +145,3 @@ class PolicyPanel:
     def _show_running(self, on: bool) -> None:
         self.run.disabled = on
         self.stop.disabled = self.take_over.disabled = not on
-        if not on:
-            self.info.content = "Not running." if self._factory is None else "Not running (models loaded)."

@@ -10,8 +10,10 @@ the motion inside a step (a smooth joint-space servo) is close to a straight lin
 pushed while the scene holds still.
 
 Bodies are drawn in world coordinates (mjviser's camera tracking is off) so the gizmo's pose, the
-simulator's and the view's agree. Geometry colours are baked into the meshes, so when the lamp
-switches the visual handles are rebuilt (rare; ~0.13 s, on the mirror's thread).
+simulator's and the view's agree. The view is built from a copy of the model carrying the colours
+the cameras show (``scene_colors``: the variant's table, the lamp's state). Geometry colours are
+baked into the meshes, so when the lamp switches the copy's colours are synced and the visual
+handles rebuilt (rare; ~0.13 s, on the mirror's thread).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import mujoco
 import numpy as np
 import viser
 from mjviser import ViserMujocoScene
+
+from workbench.scene_colors import sync_colors, view_model
 
 
 def quats_to_mats(q: np.ndarray) -> np.ndarray:
@@ -55,8 +59,12 @@ class SceneMirror:
         self.step_s = 1.0 / control_hz
         self.period_s = 1.0 / scene_hz
         self.scene: ViserMujocoScene | None = None
-        self.model: mujoco.MjModel | None = None
+        self.model: mujoco.MjModel | None = None  # the simulator's
+        self._view: mujoco.MjModel | None = None  # the copy the 3D view is built from
         self._lock = threading.Lock()
+        # Held while the scene's handles are rebuilt (the lamp) or replaced (a variant): a rebuild on
+        # the mirror's thread must never touch handles a variant change has just removed.
+        self._scene_lock = threading.Lock()
         self._shown: tuple[np.ndarray, np.ndarray] | None = None  # poses last pushed
         self._from: tuple[np.ndarray, np.ndarray] | None = None
         self._to: tuple[np.ndarray, np.ndarray] | None = None
@@ -77,12 +85,15 @@ class SceneMirror:
 
     def set_model(self, model: mujoco.MjModel, data: mujoco.MjData, light_on: bool) -> None:
         """(Re)build the 3D scene for a model (on start and on a variant change) and show ``data``."""
-        with self._lock:
+        with self._scene_lock, self._lock:
             if model is not self.model:
                 self.server.scene.reset()  # the old variant's bodies; the gizmo is re-added by its owner
-                self.scene = ViserMujocoScene(self.server, model, num_envs=1)
+                self._view = view_model(model)
+                self.scene = ViserMujocoScene(self.server, self._view, num_envs=1)
                 self.scene.camera_tracking_enabled = False
                 self.model = model
+            elif light_on != self._light_on:
+                self._rebuild = True  # a reset of the same scene switched the lamp
             self._light_on = light_on
             poses = (data.xpos.copy(), data.xquat.copy())
             self._from = self._to = poses
@@ -106,10 +117,12 @@ class SceneMirror:
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
-            scene = self.scene
-            if self._rebuild and scene is not None:
-                self._rebuild = False
-                scene.rebuild_visual_handles()  # outside our lock (mjviser locks its handles itself)
+            if self._rebuild:
+                with self._scene_lock:  # not under _lock: ~0.13 s that a control step need not wait
+                    self._rebuild = False
+                    if self.scene is not None and self._view is not None and self.model is not None:
+                        sync_colors(self._view, self.model)
+                        self.scene.rebuild_visual_handles()
             with self._lock:
                 if self._to is None or self._from is None:
                     continue

@@ -6,6 +6,8 @@ import time
 
 import viser
 
+from workbench.markup import plain
+
 
 class StatusLine:
     def __init__(self, server: viser.ViserServer) -> None:
@@ -13,5 +15,6 @@ class StatusLine:
         self.text = "Ready."
 
     def say(self, text: str) -> None:
+        """Show ``text`` literally (it often quotes an instruction or a file name: see ``markup``)."""
         self.text = text
-        self.handle.content = f"`{time.strftime('%H:%M:%S')}` {text}"
+        self.handle.content = f"`{time.strftime('%H:%M:%S')}` {plain(text)}"
