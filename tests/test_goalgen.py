@@ -7,9 +7,11 @@ library call at 32 px, read back through the dataset, trained with the shared lo
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import rerun.chunk
@@ -132,7 +134,10 @@ def test_checkpoint_round_trip_grid_and_rerun_log(data: Path, tmp_path: Path) ->
     assert (fast.config.sampler, fast.config.sample_steps) == ("dpm", 2)
     with pytest.raises(ValueError, match="overridden"):
         GoalGenerator.from_checkpoint(tmp_path / "run", image_size=32)
-    assert (tmp_path / "run/samples/step_00000002.png").is_file()
+    # The 16-pixel samples are enlarged 8x, each pixel repeated: 3 columns of 128-pixel tiles.
+    grid = cv2.imread(str(tmp_path / "run/samples/step_00000002.png"))
+    assert grid.shape[1] == 3 * 128 and grid.shape[0] % 128 == 0
+    assert np.array_equal(grid, np.repeat(np.repeat(grid[::8, ::8], 8, axis=0), 8, axis=1))
     [rrd] = (tmp_path / "run/samples").glob("*.rrd")
     entities = {c.entity_path for c in rerun.chunk.RrdReader(rrd).stream().to_chunks()}
     assert {"/held_out/grid", "/held_out/prompts"} <= entities
@@ -179,3 +184,28 @@ def test_training_uses_every_episode_when_all_fall_on_the_held_out_side(data: Pa
     ids = sorted(m.id for _, m in select_episodes(data).episodes)
     train_side = [i for i in ids if not is_held_out(i, 0.999)]
     assert sorted({e.meta.id for e in task.dataset().episodes}) == (train_side or ids)
+
+
+def _option_helps(help_text: str) -> dict[str, str]:
+    """``--flag``: its help text, from argparse's --help output (the help may start on the next line)."""
+    helps: dict[str, str] = {}
+    flag = None
+    for line in help_text.split("options:", 1)[1].splitlines():
+        if re.match(r"^  -", line):
+            flag, _, rest = line.strip().partition("  ")
+            helps[flag] = rest.strip()
+        elif flag is not None and line.strip():
+            helps[flag] = f"{helps[flag]} {line.strip()}".strip()
+    return helps
+
+
+@pytest.mark.parametrize("model", ["goalgen", "policy"])
+def test_every_train_flag_says_what_it_does(model: str, capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["train", model, "--help"])
+    helps = _option_helps(capsys.readouterr().out)
+    assert len(helps) > 10
+    bare = {flag: text for flag, text in helps.items() if not text or text.startswith("(default")}
+    assert not bare, bare
+    if model == "policy":
+        assert helps["--stage {video,pretrain,finetune}"].endswith("default pretrain)")

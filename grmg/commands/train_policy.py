@@ -26,18 +26,19 @@ Under torchrun the same command trains with DistributedDataParallel.
 """
 
 
-# The shared loop's settings offered here (name, type, help); unset ones keep --config's default.
+# The shared loop's settings offered here (name, type; the help is grmg.train.flags.FLAG_HELP); unset
+# ones keep --config's default.
 _TRAIN_FLAGS = (
-    ("steps", int, "optimiser steps"),
-    ("batch_size", int, "global batch size (split across DDP ranks)"),
-    ("lr", float, "peak learning rate (AdamW, warmup then cosine)"),
-    ("warmup_steps", int, "linear warmup steps"),
-    ("seed", int, "seed of initialisation, data order and noise"),
-    ("device", str, "auto (cuda when present), cpu or cuda[:N]"),
-    ("num_workers", int, "DataLoader worker processes"),
-    ("precision", str, "fp32 or bf16 (autocast)"),
-    ("log_every", int, "steps between log lines"),
-    ("ckpt_every", int, "steps between checkpoints"),
+    ("steps", int),
+    ("batch_size", int),
+    ("lr", float),
+    ("warmup_steps", int),
+    ("seed", int),
+    ("device", str),
+    ("num_workers", int),
+    ("precision", str),
+    ("log_every", int),
+    ("ckpt_every", int),
 )
 
 
@@ -55,7 +56,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
     try:
         model = get_config(args.config).with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
-        overrides = {name: getattr(args, name) for name, _, _ in _TRAIN_FLAGS if getattr(args, name) is not None}
+        overrides = {name: getattr(args, name) for name, _ in _TRAIN_FLAGS if getattr(args, name) is not None}
         train = dataclasses.replace(TRAIN_DEFAULTS[args.config], **overrides)
         task = PolicyTask(
             data=args.data,
@@ -77,6 +78,8 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def register(models: argparse._SubParsersAction) -> None:
+    from grmg.train.flags import FLAG_HELP
+
     p = models.add_parser(
         "policy",
         help="train the goal-conditioned policy (video pretraining, pretrain on action data, finetune on labelled)",
@@ -86,7 +89,9 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, type=Path, metavar="DIR", help="recordings folder")
     p.add_argument("--out", required=True, type=Path, metavar="CKPT", help="run folder for the log and checkpoints")
     stages = ["video", "pretrain", "finetune"]
-    p.add_argument("--stage", choices=stages, default="pretrain", help="which data and objectives (above)")
+    p.add_argument(
+        "--stage", choices=stages, default="pretrain", help="which data and objectives (above; default pretrain)"
+    )
     p.add_argument("--init", type=Path, metavar="CKPT", help="start from this checkpoint's (or run's) weights")
     p.add_argument("--config", choices=["tiny", "cpu", "gpu"], default="cpu", help="model size (default cpu)")
     p.add_argument("--fraction", type=float, default=1.0, help="share of each task's full episodes (default 1)")
@@ -96,6 +101,6 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default DATA/.cache/frames)")
     p.add_argument("--resume", action="store_true", help="continue the run folder's newest checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    for name, kind, what in _TRAIN_FLAGS:
-        p.add_argument("--" + name.replace("_", "-"), type=kind, help=f"{what} (default: per --config)")
+    for name, kind in _TRAIN_FLAGS:
+        p.add_argument("--" + name.replace("_", "-"), type=kind, help=f"{FLAG_HELP[name]} (default: per --config)")
     p.set_defaults(func=_cmd_train_policy)

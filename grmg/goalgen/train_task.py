@@ -20,12 +20,14 @@ from grmg.data import GoalGenDataConfig, GoalGenDataset, Selection
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import TASK_NAME, GoalGenerator
 from grmg.goalgen.model import GoalDiffusion, diffusion_loss, noise_scheduler, to_unit
+from grmg.images import enlarge_for_viewing
 from grmg.progress import progress_prompt
 from grmg.text import get_text_encoder
 from grmg.train.config import TrainConfig
 from grmg.train.task import TrainTask
 
 GRID_ROWS = 8
+GRID_MIN_TILE = 128  # pixels: sample grids of small models are enlarged to this for viewing
 
 
 class GoalGenTask(TrainTask):
@@ -103,7 +105,7 @@ class GoalGenTask(TrainTask):
             current, [s["instruction"] for s in samples], progress, seed=0
         )
         rows = [np.concatenate(row, axis=1) for row in zip(current, generated, truth, strict=True)]
-        grid = np.concatenate(rows, axis=0)
+        grid = enlarge_for_viewing(np.concatenate(rows, axis=0), current.shape[1], GRID_MIN_TILE)
         out_dir.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(out_dir / f"step_{step:08d}.png"), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
         self._log_rerun(out_dir, step, grid, samples)

@@ -12,6 +12,28 @@ import typing
 
 from grmg.train.config import TrainConfig
 
+# What each TrainConfig field does, as `--help` says it (every field needs one: a test checks).
+FLAG_HELP = {
+    "steps": "optimiser steps",
+    "batch_size": "global batch size (split across DDP ranks)",
+    "lr": "peak learning rate (AdamW, linear warmup then cosine decay)",
+    "weight_decay": "AdamW decoupled weight decay, on weight matrices only",
+    "betas": "AdamW's moment decay rates",
+    "warmup_steps": "linear warmup steps up to --lr",
+    "min_lr_ratio": "the cosine decay ends at lr x this",
+    "grad_clip": "max global gradient L2 norm; none disables clipping",
+    "ema_decay": "decay of the exponential moving average of the weights that checkpoints hold",
+    "ema_warmup": "ramp the EMA decay up over the first updates, as diffusers does",
+    "log_every": "steps between log lines",
+    "ckpt_every": "steps between checkpoints",
+    "sample_every": "steps between sample grids of held-out examples (0: never)",
+    "keep_checkpoints": "how many of the newest checkpoints to keep",
+    "seed": "seed of initialisation, data order and noise",
+    "num_workers": "DataLoader worker processes",
+    "device": "auto (cuda when present), cpu or cuda[:N]",
+    "precision": "fp32 or bf16 (autocast on the forward pass and the loss)",
+}
+
 
 def _optional_float(text: str) -> float | None:
     return None if text.lower() == "none" else float(text)
@@ -22,7 +44,7 @@ def add_config_flags(parser: argparse.ArgumentParser) -> None:
     hints = typing.get_type_hints(TrainConfig)
     for f in dataclasses.fields(TrainConfig):
         flag, kind = "--" + f.name.replace("_", "-"), hints[f.name]
-        common = {"default": argparse.SUPPRESS, "help": f"(default {f.default})"}
+        common = {"default": argparse.SUPPRESS, "help": f"{FLAG_HELP[f.name]} (default {f.default})"}
         if kind is bool:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, **common)
         elif f.name == "betas":
