@@ -186,29 +186,25 @@ def test_serve_opens_a_loopback_web_viewer() -> None:
     assert viewer.process.poll() is not None
 
 
-def _children(pid: int) -> set[int]:
-    """The live processes whose parent is ``pid``, from /proc."""
-    kids = set()
+def _live_processes() -> list[tuple[int, int, int]]:
+    """(pid, parent pid, process group) of every process that is not a zombie, from /proc."""
+    found = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
+            state, ppid, pgrp = stat.read_text().rsplit(")", 1)[1].split()[:3]
         except (FileNotFoundError, ProcessLookupError):
             continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            kids.add(int(stat.parent.name))
-    return kids
+        if state != "Z":
+            found.append((int(stat.parent.name), int(ppid), int(pgrp)))
+    return found
+
+
+def _children(pid: int) -> set[int]:
+    return {child for child, parent, _ in _live_processes() if parent == pid}
 
 
 def _group_alive(pgid: int) -> bool:
-    """Whether any live (not zombie) process is in process group ``pgid``."""
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            return True
-    return False
+    return any(group == pgid for _, _, group in _live_processes())
 
 
 @pytest.mark.parametrize(
