@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from grmg.signals import sigterm_as_interrupt
+
 _DESCRIPTION = """\
 Write scripted-expert episodes into DIR, one MCAP file each (recordings/README.md).
 
@@ -65,6 +67,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         bar.update(report.done - bar.n)
         bar.set_postfix(episodes=report.episodes, frames=report.frames, failed=report.failures_discarded)
 
+    sigterm_as_interrupt()  # a stopped job discards the episode in progress, as Ctrl+C does
     try:
         report = generate(config, on_episode=progress)
     except KeyboardInterrupt:

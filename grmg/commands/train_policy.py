@@ -71,7 +71,9 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, type=Path, metavar="DIR", help="recordings folder")
     p.add_argument("--out", required=True, type=Path, metavar="CKPT", help="run folder for the log and checkpoints")
     stages = ["video", "pretrain", "finetune"]
-    p.add_argument("--stage", choices=stages, default="pretrain", help="which data and objectives (above)")
+    p.add_argument(
+        "--stage", choices=stages, default="pretrain", help="which data and objectives (above; default pretrain)"
+    )
     p.add_argument("--init", type=Path, metavar="CKPT", help="start from this checkpoint's (or run's) weights")
     sizes = ["tiny", "tiny-lite0", "cpu", "cpu-vit", "gpu"]  # grmg.policy.config.CONFIGS (imports torch)
     p.add_argument(
