@@ -5,17 +5,18 @@ from __future__ import annotations
 
 import argparse
 
-from grmg.commands import data_folder, data_generate
+from grmg.commands import data_folder, data_generate, data_lerobot
 
 
 def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     """Add the `data` group to the top-level parser and return its sub-parsers for the actions."""
     p = sub.add_parser(
         "data",
-        help="list, verify, label, generate and import episodes in a recordings folder",
+        help="list, verify, label, generate, import and export episodes in a recordings folder",
         description="Work with a folder of MCAP episodes (see recordings/README.md for the format).",
     )
     actions = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
     data_folder.register(actions)
     data_generate.register(actions)
+    data_lerobot.register(actions)
     return actions
