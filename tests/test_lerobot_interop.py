@@ -247,19 +247,41 @@ def test_a_dataset_without_our_arm_features_becomes_video_episodes(exported, ori
         assert episode.meta.instruction in {o.meta.instruction for o in originals}
 
 
+def _reencode(path: Path, settings: VideoSettings, keep: slice = slice(None)) -> None:
+    """Write a video file again with other encoder settings, keeping the frames ``keep`` selects."""
+    with av.open(str(path)) as container:
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    writer = VideoFileWriter(path, frames[0].shape[:2], 10, settings)
+    for image in frames[keep]:
+        writer.add(image)
+    writer.close()
+
+
+def test_import_reads_lerobots_own_default_av1_video(exported, originals, tmp_path):
+    """LeRobot records with libsvtav1 (crf 30, a keyframe every 2 frames): the same dataset with its
+    videos in AV1 imports to the same episodes."""
+    root = tmp_path / "av1"
+    shutil.copytree(exported, root)
+    for key in CAMS.values():
+        _reencode(root / f"videos/{key}/chunk-000/file-000.mp4", VideoSettings(codec="libsvtav1", crf=30, gop=2))
+        with av.open(str(root / f"videos/{key}/chunk-000/file-000.mp4")) as container:
+            assert container.streams.video[0].codec_context.name in ("libdav1d", "av1", "libaom-av1")
+    report = import_lerobot(ImportConfig(root, tmp_path / "rec", image_size=SIZE))
+    back = {(e.meta.task, e.meta.seed): e for e in map(read_episode, report.paths)}
+    for original in originals:
+        mine = back[(original.meta.task, original.meta.seed)]
+        assert len(mine) == len(original)
+        np.testing.assert_array_equal(mine.actions, original.actions.astype(np.float32).astype(np.float64))
+        assert psnr(mine.images["static"], original.images["static"]) > 25
+
+
 def _drop_first_row(root: Path) -> None:
     path = root / "data/chunk-000/file-000.parquet"
     pq.write_table(pq.read_table(path).slice(1), path)
 
 
 def _drop_a_video_frame(root: Path) -> None:
-    path = root / STATIC_VIDEO
-    with av.open(str(path)) as container:
-        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
-    writer = VideoFileWriter(path, (SIZE, SIZE), 10, VideoSettings())
-    for image in frames[:-1]:
-        writer.add(image)
-    writer.close()
+    _reencode(root / STATIC_VIDEO, VideoSettings(), keep=slice(None, -1))
 
 
 def _edit_info(change):
