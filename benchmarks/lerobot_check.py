@@ -18,6 +18,9 @@
    its own recorded frame rather than a neighbour), then draws ACT-style action chunks through a
    DataLoader.
 4. The export imported back (``grmg data import``): episode and frame counts, actions, states.
+5. The other direction: ``benchmarks/lerobot_venv/write_dataset.py`` writes a small dataset with
+   LeRobot's own ``LeRobotDataset.create`` / ``add_frame`` / ``save_episode`` (its default AV1 video,
+   a 6-D action, one non-square camera), and ``grmg data import`` turns it into video episodes.
 
 Writes benchmarks/results/lerobot_check.json and .md.
 """
@@ -40,10 +43,13 @@ from report import RESULTS, add_out_option, save
 
 from grmg.datagen import GenerateConfig, generate
 from grmg.episodes import read_episode
+from grmg.episodes.video import square
 from grmg.interop.lerobot import NO_TEXT_TASK, ExportConfig, ImportConfig, export_lerobot, import_lerobot
 from grmg.sim.tasks import TASKS
 
 SIDE_SCRIPT = Path(__file__).parent / "lerobot_venv" / "read_export.py"
+WRITER_SCRIPT = Path(__file__).parent / "lerobot_venv" / "write_dataset.py"
+FOREIGN_SIZE = 64  # the imported foreign dataset's camera size (its frames are 96 x 128)
 DEFAULT_VENV = Path.home() / ".cache" / "grmg-lerobot-venv"
 
 
@@ -125,6 +131,38 @@ def closest(backend: dict, key: str) -> str:
     return f"{aligned}/{compared}"
 
 
+def foreign_import(venv: Path, work: Path, env: dict[str, str]) -> dict:
+    """A dataset LeRobot itself wrote (AV1, 6-D action, one 96 x 128 camera) through ``grmg data import``."""
+    root, truth = work / "foreign", work / "foreign-truth"
+    cmd = [str(venv_python(venv)), str(WRITER_SCRIPT), "--root", str(root), "--truth", str(truth)]
+    written = json.loads(
+        subprocess.run(cmd, check=True, env=env, capture_output=True, text=True).stdout.splitlines()[-1]
+    )
+    report = import_lerobot(ImportConfig(root, work / "foreign-back", image_size=FOREIGN_SIZE))
+    tasks = json.loads((truth / "tasks.json").read_text())
+    psnrs, frames_match, tasks_match = [], True, True
+    for e, path in enumerate(sorted(report.paths)):
+        episode, given = read_episode(path), np.load(truth / f"frames_ep{e}.npy")
+        frames_match &= len(episode) == len(given) and episode.meta.annotation == "no_action"
+        tasks_match &= episode.meta.instruction == tasks[str(e)]
+        psnrs += [psnr(a, square(b, FOREIGN_SIZE)) for a, b in zip(episode.images["static"], given, strict=False)]
+    return {
+        "codec": written["codec"],
+        "episodes": len(report.paths),
+        "kind": report.kind,
+        "why": report.why,
+        "frames_match": bool(frames_match),
+        "tasks_match": bool(tasks_match),
+        "psnr_min": min(psnrs),
+        "psnr_mean": float(np.mean(psnrs)),
+    }
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+    return float(10 * np.log10(255.0**2 / max(mse, 1e-12)))
+
+
 def markdown(result: dict) -> str:
     side, data = result["side"], result["dataset"]
     v = side["versions"]
@@ -148,7 +186,7 @@ def markdown(result: dict) -> str:
             f"{closest(b, s)} · {closest(b, w)} | "
             f"{b['frames_per_s']:.0f} |"
         )
-    c, r = side["chunks"], result["round_trip"]
+    c, r, f = side["chunks"], result["round_trip"], result["foreign_import"]
     shape = side["backends"][0]["shapes"]["observation.images.static"]
     lines += [
         "",
@@ -160,10 +198,17 @@ def markdown(result: dict) -> str:
         f"Import back (`grmg data import`): {r['imported']} episodes of {r['exported_originals']} exported, "
         f"{r['identical']} identical in frame count, annotation, actions and states (float32).",
         "",
+        f"A dataset LeRobot itself wrote (`LeRobotDataset.create` / `add_frame` / `save_episode`, its default "
+        f"{f['codec']} video, 6-D action, one 96 x 128 camera) through `grmg data import --size {FOREIGN_SIZE}`: "
+        f"{f['episodes']} {f['kind']} episodes ({f['why']}); frame counts {f['frames_match']}, "
+        f"tasks {f['tasks_match']}, PSNR against the centre-cropped, resized frames LeRobot was given "
+        f"{f['psnr_min']:.1f} / {f['psnr_mean']:.1f} dB (min / mean).",
+        "",
         "PSNR compares LeRobot's decoded frame with our JPEG-decoded frame (H.264 crf 18 on top of JPEG q90). "
         "'Own frame closest' counts the frames that are closer to their own recorded frame than to a neighbouring "
         "one, out of the frames with a neighbour that visibly differs (recorded frames under 45 dB apart; a still "
-        "arm gives neighbours within JPEG noise of each other, which no decoder can tell apart).",
+        "arm gives neighbours within JPEG noise of each other, which no decoder can tell apart). frames/s is "
+        "one process's __getitem__ rate on the 2 shared cores, so it moves with their load.",
     ]
     return "\n".join(lines) + "\n"
 
@@ -206,6 +251,7 @@ def main() -> None:
             },
             "side": side,
             "round_trip": round_trip(recordings, dataset, work / "back", args.image_size),
+            "foreign_import": foreign_import(args.venv, work, env),
         }
     finally:
         if args.work is None:
