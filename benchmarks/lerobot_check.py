@@ -65,16 +65,21 @@ def installed_lerobot(venv: Path) -> str | None:
     return result.stdout.strip() if result.returncode == 0 else None
 
 
+def shown(path: Path) -> str:
+    """A path for a result file: under the home folder as ~/..., so no machine's layout is recorded."""
+    return f"~/{path.relative_to(Path.home())}" if path.is_relative_to(Path.home()) else path.name
+
+
 def ensure_venv(venv: Path, version: str) -> dict:
     """The side environment with lerobot==version; how long it took when it had to be built."""
     if installed_lerobot(venv) == version:
-        return {"venv": str(venv), "built": False, "install_s": 0.0}
+        return {"venv": shown(venv), "built": False, "install_s": 0.0}
     start = time.monotonic()
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     subprocess.run([venv_python(venv), "-m", "pip", "install", "-q", f"lerobot=={version}"], check=True)
     if installed_lerobot(venv) != version:
         raise SystemExit(f"lerobot_check: {venv} still lacks lerobot=={version} after pip install")
-    return {"venv": str(venv), "built": True, "install_s": time.monotonic() - start}
+    return {"venv": shown(venv), "built": True, "install_s": time.monotonic() - start}
 
 
 def make_recordings(folder: Path, episodes: int, size: int) -> dict:
