@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from lerobot_check import DEFAULT_VENV, ensure_venv, venv_python
+from lerobot_check import DEFAULT_VENV, ensure_venv, shown, venv_python
 from report import add_out_option, save
 
 from grmg.interop.lerobot import ExportConfig, export_lerobot
@@ -220,9 +220,9 @@ def main() -> None:
     finally:
         server.close()
     data = {
-        "settings": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+        "settings": {k: shown(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
         "export": {"episodes": export.episodes, "frames": export.frames, "tasks": export.tasks},
-        "training": trained,
+        "training": trained | {"checkpoint": shown(Path(trained["checkpoint"]))},
         "eval": report.to_json(),
     }
     md = (
