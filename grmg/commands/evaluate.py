@@ -1,4 +1,4 @@
-"""`grmg eval`: CALVIN-style chain evaluation of an agent, or goal image quality of a goal generator."""
+"""`grmg eval`: CALVIN-style chains or single tasks for an agent, or goal image quality of a goal generator."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 from grmg.commands.agent_options import add_agent_options, add_goalgen_options, agent_factory, sampling_overrides
+
+AGENTS = ["expert", "random", "replay", "grmg"]
 
 
 def _make_agent_factory(args: argparse.Namespace):
@@ -18,9 +20,25 @@ def _make_agent_factory(args: argparse.Namespace):
         from grmg.agents.baselines import RandomAgent
 
         return RandomAgent
+    if args.agent == "replay":
+        from grmg.agents.baselines import ReplayAgent
+
+        return ReplayAgent
     if args.agent == "grmg":
         return agent_factory(args, "grmg eval")
-    raise SystemExit(f"grmg eval: unknown agent {args.agent!r} (choose expert, random or grmg)")
+    raise SystemExit(f"grmg eval: unknown agent {args.agent!r} (choose {', '.join(AGENTS)})")
+
+
+def _task_names(text: str | None) -> list[str] | None:
+    from grmg.sim.tasks import TASKS
+
+    if text is None:
+        return None
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [t for t in names if t not in TASKS]
+    if unknown or not names:
+        raise SystemExit(f"grmg eval: unknown task(s) {unknown or text!r} in --tasks; valid tasks: {', '.join(TASKS)}")
+    return names
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -28,6 +46,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         return _cmd_goal_images(args)
     from grmg.agents.instructions import load_instructions
     from grmg.evaluation.chains import evaluate
+    from grmg.evaluation.tasks import evaluate_tasks
     from grmg.sim.env import EnvConfig
     from grmg.sim.variants import get_variant
 
@@ -36,8 +55,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         instructions = load_instructions(args.instructions) if args.instructions else None
     except ValueError as e:
         raise SystemExit(f"grmg eval: {e}") from None
+    tasks = _task_names(args.tasks)
     for flag, value, least in (
         ("--chains", args.chains, 1),
+        ("--resets", args.resets, 1),
         ("--workers", args.workers, 1),
         ("--max-steps", args.max_steps, 1),
     ):
@@ -46,12 +67,32 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     make_agent = _make_agent_factory(args)
     learned = args.agent == "grmg"  # only a learned agent looks at the cameras: render for it alone
     env_config = EnvConfig(variant=args.variant.upper(), image_size=args.image_size, render=learned)
+    if args.mode == "tasks":
+        if args.rerun:
+            raise SystemExit("grmg eval: --rerun records chains; it does not apply to --mode tasks")
+        try:
+            report = evaluate_tasks(
+                make_agent,
+                variant=args.variant.upper(),
+                resets=args.resets,
+                seed=args.seed,
+                tasks=tasks,
+                max_steps=args.max_steps,
+                instructions=instructions,
+                env_config=env_config,
+                progress=not args.quiet,
+                workers=args.workers,
+            )
+        except RuntimeError as e:
+            raise SystemExit(f"grmg eval: {e}") from None
+        return _print_report(args, report, make_agent if learned else None, "attempts")
     recorder = None
     if args.rerun:
         from grmg.viz import EvalRecorder
 
         recorder = EvalRecorder()
-    report = evaluate(
+    try:
+        report = evaluate(
         make_agent,
         variant=args.variant.upper(),
         chains=args.chains,
@@ -60,20 +101,29 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         instructions=instructions,
         env_config=env_config,
         progress=not args.quiet,
-        workers=args.workers,
-        observer=recorder,
-    )
-    if learned:
-        report.settings["agent"] = make_agent.describe()
-    if args.instructions:
-        report.settings["instructions_file"] = str(args.instructions)
+            workers=args.workers,
+            observer=recorder,
+            tasks=tasks,
+        )
+    except RuntimeError as e:  # e.g. no feasible chain of 5 among the listed --tasks
+        raise SystemExit(f"grmg eval: {e}") from None
     if recorder is not None:
         report.settings["rerun"] = str(recorder.merge(args.rerun, [r.seed for r in report.results]))
+    return _print_report(args, report, make_agent if learned else None, "results")
+
+
+def _print_report(args: argparse.Namespace, report, factory, details: str) -> int:
+    """Settings, then the JSON file (--out), then the summary on stdout: JSON without the per-chain or
+    per-attempt ``details`` (--json), or the table."""
+    if factory is not None:
+        report.settings["agent"] = factory.describe()
+    if args.instructions:
+        report.settings["instructions_file"] = str(args.instructions)
     data = report.to_json()
     if args.out:
         Path(args.out).write_text(json.dumps(data, indent=1))
     if args.json:
-        print(json.dumps({k: v for k, v in data.items() if k != "results"}, indent=1))
+        print(json.dumps({k: v for k, v in data.items() if k != details}, indent=1))
     else:
         print(report.table())
     return 0
@@ -121,16 +171,23 @@ def _cmd_goal_images(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
-        help="CALVIN-style chain evaluation of an agent",
-        description="Run an agent through chains of 5 feasible tasks (each given only after the previous "
-        "succeeded) and report the success rate of 1..5 tasks in a row and the average length.",
+        help="CALVIN-style chains or single tasks for an agent",
+        description="--mode chains (default): run an agent through chains of 5 feasible tasks (each given "
+        "only after the previous succeeded) and report the success rate of 1..5 tasks in a row and the "
+        "average length. --mode tasks: every task (or the --tasks listed) alone from --resets feasible "
+        "resets each (the expert makes a task feasible first, unrecorded), and the per-task rates and "
+        "their mean (JSON keys per_task, mean_task_success).",
     )
     p.add_argument(
         "--agent",
         default="expert",
-        choices=["expert", "random", "grmg"],
-        help="the scripted expert, the random floor, or the GR-MG agent (--policy, --goalgen)",
+        choices=AGENTS,
+        help="the scripted expert, the random floor, blind replay of an expert demonstration of the same "
+        "task from another reset (open loop), or the GR-MG agent (--policy, --goalgen)",
     )
+    p.add_argument("--mode", default="chains", choices=["chains", "tasks"], help="chains (default) or single tasks")
+    p.add_argument("--resets", type=int, default=10, help="--mode tasks: resets per task, seed+0.. (default 10)")
+    p.add_argument("--tasks", metavar="A,B,...", help="only these tasks (single tasks, or the tasks chains draw)")
     p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
     p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
     p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")

@@ -4,6 +4,7 @@ previous one succeeded. ``grmg.evaluation.chains`` runs many of them (here or in
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -50,11 +51,14 @@ def run_chain(
     instructions: dict[str, str] | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     observer: ChainObserver | None = None,
+    tasks: list[str] | None = None,
 ) -> ChainResult:
     """Reset from ``seed``, sample a feasible chain from the reached state, run until a failure.
-    ``instructions`` maps task names to the phrasing given to the agent (default: the first one)."""
+    ``instructions`` maps task names to the phrasing given to the agent (default: the first one);
+    ``tasks`` restricts the chain to these tasks (default: all)."""
     env.reset(seed)
-    chain = sample_chain(facts_from_world(env.world_state()), np.random.default_rng(seed), CHAIN_LENGTH)
+    rng = np.random.default_rng(seed)
+    chain = sample_chain(facts_from_world(env.world_state()), rng, CHAIN_LENGTH, names=tasks)
     if observer is not None:
         observer.start_chain(seed, chain, env)
     results = []
@@ -72,3 +76,16 @@ def run_chain(
     if observer is not None:
         observer.end_chain(result)
     return result
+
+
+def chain_job(
+    env: TabletopEnv,
+    make_agent: Callable[[int], Agent],
+    seed: int,
+    instructions: dict[str, str] | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    observer: ChainObserver | None = None,
+    tasks: list[str] | None = None,
+) -> ChainResult:
+    """One chain with its own agent, ``make_agent(seed)``: the unit the workers run."""
+    return run_chain(env, make_agent(seed), seed, instructions, max_steps, observer, tasks)

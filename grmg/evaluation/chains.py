@@ -6,13 +6,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from functools import partial
 
 import numpy as np
 from tqdm import tqdm
 
-from grmg.evaluation.chain import CHAIN_LENGTH, ChainObserver, ChainResult, run_chain
-from grmg.evaluation.parallel import run_chains_in_workers
-from grmg.sim.env import EnvConfig, TabletopEnv
+from grmg.evaluation.chain import CHAIN_LENGTH, ChainObserver, ChainResult, chain_job
+from grmg.evaluation.parallel import run_jobs
+from grmg.sim.env import EnvConfig
 from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent
 
 
@@ -82,27 +83,23 @@ def evaluate(
     progress: bool = True,
     workers: int = 1,
     observer: ChainObserver | None = None,
+    tasks: list[str] | None = None,
 ) -> EvalReport:
     """Evaluate the agents made by ``make_agent`` on ``chains`` chains of ``variant``.
 
     Chain i uses seed ``seed + i`` for the reset, the chain and its own agent, ``make_agent(seed + i)``:
     any two agents evaluated with the same seed face the same scenes and task sequences, and a chain's
     outcome depends on nothing but its seed, so ``workers`` processes (each with its own simulator,
-    and its own models when ``make_agent`` is a factory) give the same report as one."""
-    if workers < 1:
-        raise ValueError(f"workers must be at least 1, got {workers}")
+    and its own models when ``make_agent`` is a factory) give the same report as one. ``tasks``
+    restricts every chain to those tasks."""
     config = env_config or EnvConfig(variant=variant, render=False)
     seeds = [seed + i for i in range(chains)]
     name = agent_name(make_agent)
     started = time.perf_counter()
     bar = tqdm(total=chains, desc=f"eval {name} on {variant}", disable=not progress, unit="chain")
     results: list[ChainResult] = []
-    if workers == 1:
-        env = TabletopEnv(config)
-        done = (run_chain(env, make_agent(s), s, instructions, max_steps, observer) for s in seeds)
-    else:
-        done = run_chains_in_workers(make_agent, config, seeds, instructions, max_steps, observer, workers)
-    for result in done:
+    job = partial(chain_job, instructions=instructions, max_steps=max_steps, observer=observer, tasks=tasks)
+    for result in run_jobs(job, make_agent, config, seeds, workers):
         results.append(result)
         bar.update()
         bar.set_postfix(avg_len=f"{np.mean([r.completed for r in results]):.2f}")
@@ -116,5 +113,6 @@ def evaluate(
         "image_size": config.image_size if config.render else None,
         "instructions": instructions,
         "workers": workers,
+        "tasks": tasks,
     }
     return EvalReport(name, variant, chains, rates, avg_len, per_task, settings, time.perf_counter() - started, results)

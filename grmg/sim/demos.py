@@ -18,13 +18,9 @@ class SetupFailed(RuntimeError):
     """The scene could not be brought into a state where the task is feasible."""
 
 
-def demonstrate(
-    env: TabletopEnv,
-    task: Task,
-    seed: int,
-    on_step: StepCallback | None = None,
-    max_steps: int = DEFAULT_MAX_STEPS,
-) -> SubtaskResult:
+def prepare(env: TabletopEnv, task: Task, seed: int, max_steps: int = DEFAULT_MAX_STEPS) -> ExpertAgent:
+    """Reset from ``seed`` and let the expert make ``task`` feasible (unrecorded); the expert it used.
+    Single-task evaluation starts every agent from exactly this state."""
     env.reset(seed)
     agent = ExpertAgent(seed)
     setup = plan_to(facts_from_world(env.world_state()), task)
@@ -35,4 +31,15 @@ def demonstrate(
             raise SetupFailed(f"setup task {pre.name} failed before {task.name} (seed {seed})")
     if not task.precondition(facts_from_world(env.world_state())):
         raise SetupFailed(f"{task.name} still infeasible after setup {[t.name for t in setup]} (seed {seed})")
+    return agent
+
+
+def demonstrate(
+    env: TabletopEnv,
+    task: Task,
+    seed: int,
+    on_step: StepCallback | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+) -> SubtaskResult:
+    agent = prepare(env, task, seed, max_steps)
     return run_subtask(env, agent, task, max_steps=max_steps, on_step=on_step)

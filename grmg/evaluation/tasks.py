@@ -1,0 +1,137 @@
+"""Single-task evaluation (``grmg eval --mode tasks``): every task alone from N feasible resets.
+
+Chains mix everything: a chain's first task decides whether the others are tried at all, and most
+chains start with the same few tasks. Here each task gets the same N attempts. Attempt ``r`` of a
+task resets from seed ``seed + r`` and lets the scripted expert make the task feasible, unrecorded
+(stacking before unstacking, opening the drawer before placing; ``grmg.sim.demos.prepare``); when
+that seed cannot be made feasible, the attempt moves on to ``seed + r + RETRY_STRIDE * k``. Only
+then does the agent, ``make_agent(that seed)``, get the instruction. Every agent therefore faces
+the same start states, and an attempt's outcome depends on nothing but (task, seed), so
+``--workers`` gives exactly the report of one process.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from functools import partial
+
+import numpy as np
+from tqdm import tqdm
+
+from grmg.evaluation.chains import agent_name
+from grmg.evaluation.parallel import run_jobs
+from grmg.sim.demos import SetupFailed, prepare
+from grmg.sim.env import EnvConfig, TabletopEnv
+from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent, run_subtask
+from grmg.sim.tasks import TASKS, get_task
+
+RETRY_STRIDE = 100_000  # seed offset between tries of one attempt whose setup is infeasible
+RETRIES = 20
+
+
+@dataclass
+class TaskAttempt:
+    task: str
+    seed: int  # the reset the attempt ran from (after any retries)
+    success: bool
+    steps: int
+
+
+def task_job(
+    env: TabletopEnv,
+    make_agent: Callable[[int], Agent],
+    item: tuple[str, int],
+    instructions: dict[str, str] | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+) -> TaskAttempt:
+    """One attempt at ``task`` from the first feasible seed of ``base, base + stride, ...``."""
+    name, base = item
+    task = get_task(name)
+    for k in range(RETRIES):
+        seed = base + RETRY_STRIDE * k
+        try:
+            prepare(env, task, seed)  # the setup has the full budget, whatever the agent gets
+        except SetupFailed:
+            continue
+        instruction = (instructions or {}).get(name, task.instructions[0])
+        result = run_subtask(env, make_agent(seed), task, instruction, max_steps)
+        return TaskAttempt(name, seed, result.success, result.steps)
+    raise RuntimeError(f"{name}: no feasible reset among seeds {base} + {RETRY_STRIDE} x 0..{RETRIES - 1}")
+
+
+@dataclass
+class TaskReport:
+    agent: str
+    variant: str
+    resets: int
+    per_task: dict[str, dict[str, float]]  # task -> attempts, successes, rate
+    mean_task_success: float  # the mean of the per-task rates (every task weighs the same)
+    settings: dict
+    wall_s: float
+    attempts: list[TaskAttempt] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["attempts"] = [asdict(a) for a in self.attempts]
+        return d
+
+    def table(self) -> str:
+        rows = "\n".join(
+            f"  {name:32s} {int(v['successes']):4d}/{int(v['attempts']):<4d} {100 * v['rate']:6.1f}%"
+            for name, v in self.per_task.items()
+        )
+        return (
+            f"single-task evaluation: agent={self.agent} variant={self.variant} resets per task={self.resets}\n"
+            f"{rows}\nmean task success: {100 * self.mean_task_success:.1f}%\nwall time: {self.wall_s:.1f} s"
+        )
+
+
+def evaluate_tasks(
+    make_agent: Callable[[int], Agent],
+    variant: str = "D",
+    resets: int = 10,
+    seed: int = 0,
+    tasks: list[str] | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    instructions: dict[str, str] | None = None,
+    env_config: EnvConfig | None = None,
+    progress: bool = True,
+    workers: int = 1,
+) -> TaskReport:
+    """Every task in ``tasks`` (default: all 20) from ``resets`` feasible resets each."""
+    if resets < 1:
+        raise ValueError(f"resets must be at least 1, got {resets}")
+    names = list(tasks or TASKS)
+    for name in names:
+        get_task(name)  # a clear error for an unknown name before any simulation
+    config = env_config or EnvConfig(variant=variant, render=False)
+    items = [(name, seed + r) for name in names for r in range(resets)]
+    agent = agent_name(make_agent)
+    started = time.perf_counter()
+    job = partial(task_job, instructions=instructions, max_steps=max_steps)
+    bar = tqdm(total=len(items), desc=f"tasks {agent} on {variant}", disable=not progress, unit="attempt")
+    attempts: list[TaskAttempt] = []
+    for attempt in run_jobs(job, make_agent, config, items, workers):
+        attempts.append(attempt)
+        bar.update()
+        bar.set_postfix(success=f"{np.mean([a.success for a in attempts]):.2f}")
+    bar.close()
+    attempts.sort(key=lambda a: (names.index(a.task), a.seed))  # workers finish in any order
+    per_task = {}
+    for name in names:
+        mine = [a for a in attempts if a.task == name]
+        wins = sum(a.success for a in mine)
+        per_task[name] = {"attempts": len(mine), "successes": wins, "rate": wins / len(mine)}
+    mean = float(np.mean([v["rate"] for v in per_task.values()]))
+    settings = {
+        "seed": seed,
+        "max_steps": max_steps,
+        "control_hz": config.control_hz,
+        "image_size": config.image_size if config.render else None,
+        "instructions": instructions,
+        "workers": workers,
+        "tasks": names,
+    }
+    return TaskReport(agent, variant, resets, per_task, mean, settings, time.perf_counter() - started, attempts)
