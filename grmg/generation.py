@@ -307,3 +307,28 @@ def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None
         for env in envs.values():
             env.close()
     return report
+
+
+PUSH_TASKS = tuple(t for t in TASKS if t.startswith("push_"))
+PLACE_TASKS = tuple(t for t in TASKS if t.startswith("place_"))
+
+
+def policy_recipe(out: Path, seed: int = 1000, image_size: int = 128, scale: float = 1.0) -> list[GenerateConfig]:
+    """The shipped policy's training set, at least ~100 demonstrations of every task over A-C: 50
+    per task from fresh resets, ~210 evaluation-style chains (~50 more per task, starting where the
+    previous task ended, mostly the articulated tasks, stacking and lifting, which chains reach most),
+    then more of what chains rarely reach: 45 per push task and 12 per placing task. ``scale``
+    shrinks every count (a quick look at the recipe)."""
+
+    def n(count: int) -> int:
+        return max(1, round(count * scale))
+
+    def stage(episodes: int, offset: int, **options) -> GenerateConfig:
+        return GenerateConfig(out=out, episodes=episodes, seed=seed + offset, image_size=image_size, **options)
+
+    return [
+        stage(n(50) * len(TASKS), 0),
+        stage(n(210), 1000, chains=True),
+        stage(n(45) * len(PUSH_TASKS), 2100, tasks=PUSH_TASKS),
+        stage(n(12) * len(PLACE_TASKS), 2200, tasks=PLACE_TASKS),
+    ]

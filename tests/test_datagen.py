@@ -15,7 +15,7 @@ import pytest
 
 from grmg.cli import main
 from grmg.episodes import read_episode
-from grmg.generation import GenerateConfig, GenerationError, generate, plan_episode
+from grmg.generation import GenerateConfig, GenerationError, generate, plan_episode, policy_recipe
 from grmg.sim.tasks import TASKS
 
 FAST_TASKS = ("open_drawer", "turn_on_light", "lift_red_block")
@@ -168,7 +168,7 @@ def test_ctrl_c_leaves_only_complete_episodes(tmp_path):
         stderr=subprocess.DEVNULL,
         text=True,
     )
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 600  # a guard against a hang, not a speed requirement: busy machines are slow
     while not list(tmp_path.glob("*.mcap")) and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.3)  # into the next episode
@@ -179,3 +179,23 @@ def test_ctrl_c_leaves_only_complete_episodes(tmp_path):
     written = sorted(tmp_path.glob("*.mcap"))
     assert 1 <= len(written) < 20
     assert all(read_episode(p).meta.source == "play" for p in written)
+
+
+def test_policy_recipe_covers_every_task_and_reproduces_the_shipped_seeds(tmp_path):
+    stages = policy_recipe(tmp_path, seed=1000)
+    assert [c.seed for c in stages] == [1000, 2000, 3100, 3200]  # the shipped training set's seeds
+    assert stages[0].episodes == 50 * len(TASKS) and stages[1].chains and stages[1].episodes == 210
+    assert set(stages[2].tasks) == {t for t in TASKS if t.startswith("push_")}
+    small = policy_recipe(tmp_path, scale=0.02)
+    assert all(c.episodes >= 1 for c in small) and sum(c.episodes for c in small) < 60
+    for config in stages:
+        config.resolved()  # every stage is a valid configuration
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["--recipe", "policy", "--episodes", "3"], "drop --episodes"), ([], "give --episodes N (or --recipe policy)")],
+)
+def test_cli_recipe_or_episodes(tmp_path, args, message):
+    with pytest.raises(SystemExit, match=message.replace("(", r"\(").replace(")", r"\)")):
+        main(["data", "generate", "--out", str(tmp_path / "out"), *args])

@@ -70,6 +70,7 @@ class GRMGAgentFactory:
             "goalgen": str(self.goalgen) if goalgen is not None else None,
             "regenerate_every": agent.interval if agent.uses_goal else None,
             "goal_offset": agent.goal_offset or None,
+            "goal_source": self.settings.goal_source,
             "temporal_ensemble": self.settings.temporal_ensemble,
             "ensemble_decay": self.settings.ensemble_decay if self.settings.temporal_ensemble else None,
             "sampler": goalgen.config.sampler if goalgen is not None else None,

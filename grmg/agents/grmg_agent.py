@@ -27,11 +27,19 @@ import numpy as np
 from grmg.agents.ensemble import TemporalEnsemble
 from grmg.images import resize_square
 from grmg.sim.env import Observation, TabletopEnv
+from grmg.sim.expert import ExpertAgent
+from grmg.sim.runner import run_subtask
 from grmg.sim.tasks import Task
 
 if TYPE_CHECKING:  # the models only as types: this module itself never imports torch
     from grmg.goalgen import GoalGenerator
     from grmg.policy import Policy
+
+
+# Where the goal image comes from. "generated" is GR-MG; the others measure what the goal is worth:
+# "oracle" is the frame the scripted expert reaches from the same state (the task done), "copy"
+# the current frame itself (no information about the future), "blank" a black image.
+GOAL_SOURCES = ("generated", "oracle", "copy", "blank")
 
 
 @dataclass(frozen=True)
@@ -40,6 +48,11 @@ class GRMGSettings:
     temporal_ensemble: bool = False
     ensemble_decay: float = 0.01  # ACT's m
     seed: int = 0  # diffusion noise derives from (seed, subtask, generation)
+    goal_source: str = "generated"  # GOAL_SOURCES
+
+    def __post_init__(self) -> None:
+        if self.goal_source not in GOAL_SOURCES:
+            raise ValueError(f"goal_source must be one of {', '.join(GOAL_SOURCES)}; got {self.goal_source!r}")
 
 
 def regeneration_interval(settings: GRMGSettings, goal_offset: int) -> int:
@@ -82,6 +95,16 @@ class AgentState:
     history: deque = field(default_factory=deque)  # (static, wrist, state) at the policy's resolution
 
 
+def oracle_goal(env: TabletopEnv, task: Task, instruction: str, seed: int) -> np.ndarray:
+    """The static frame the scripted expert reaches doing ``task`` from the env's current state; the
+    state is restored afterwards, so the agent then starts from exactly where the expert did."""
+    snapshot = env.get_state()
+    run_subtask(env, ExpertAgent(seed), task, instruction)
+    frame = env.observe().images["static"]
+    env.set_state(snapshot)
+    return frame
+
+
 class GRMGAgent:
     name = "grmg"
 
@@ -108,6 +131,10 @@ class GRMGAgent:
         )
         if self._ensemble is not None:
             self._ensemble.reset()
+        if self.uses_goal and self.settings.goal_source == "oracle":
+            if task is None or env is None:
+                raise ValueError("an oracle goal needs the task and the simulator (the expert does the task first)")
+            self._oracle = oracle_goal(env, task, instruction, self.settings.seed)
 
     def act(self, obs: Observation) -> np.ndarray:
         s = self.state
@@ -130,9 +157,16 @@ class GRMGAgent:
         return s.action
 
     def _generate(self, static: np.ndarray) -> None:
-        s, gen = self.state, self.goalgen
+        s, gen, source = self.state, self.goalgen, self.settings.goal_source
         assert gen is not None
         image = resize_square(static, gen.config.image_size)
+        if source != "generated":
+            s.goal = {"oracle": lambda: resize_square(self._oracle, gen.config.image_size), "copy": lambda: image,
+                      "blank": lambda: np.zeros_like(image)}[source]()  # fmt: skip
+            s.goal_step = s.step
+            s.generations += 1
+            s.total_generations += 1
+            return
         s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
         seed = generation_seed(self.settings.seed, s.subtask, s.generations)
         s.goal = gen.generate(image, s.instruction, s.progress, seed=seed)

@@ -40,6 +40,11 @@ def add_agent_options(p: argparse.ArgumentParser, goalgen_options: bool = True) 
         "generator's goal offset, 7 steps = 0.7 s by default); 0: one goal per subtask, never regenerated",
     )
     g.add_argument("--ensemble", action="store_true", help="ACT-style temporal ensembling of overlapping chunks")
+    g.add_argument(
+        "--goal-source", default="generated", choices=["generated", "oracle", "copy", "blank"],
+        help="generated (GR-MG, default); oracle: the frame the scripted expert reaches from the same state; "
+        "copy: the current frame; blank: a black image (what the goal image is worth)",
+    )
     g.add_argument("--ensemble-decay", type=float, default=0.01, help="ACT's m in exp(-m i) (default 0.01)")
     g.add_argument(
         "--image-size",
@@ -64,6 +69,7 @@ def agent_factory(args: argparse.Namespace, command: str):
         regenerate_every=args.regenerate_every,
         temporal_ensemble=args.ensemble,
         ensemble_decay=args.ensemble_decay,
+        goal_source=args.goal_source,
         seed=args.seed,
     )
     threads = args.torch_threads if args.torch_threads and args.torch_threads > 0 else None

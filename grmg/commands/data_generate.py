@@ -34,28 +34,47 @@ def _names(text: str) -> tuple[str, ...]:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from grmg.generation import GenerateConfig, GenerationError, generate
+    from grmg.generation import GenerateConfig, policy_recipe
     from grmg.sim.tasks import TASKS
     from grmg.sim.variants import TRAIN_VARIANTS
 
-    config = GenerateConfig(
-        out=args.out,
-        episodes=args.episodes,
-        tasks=_names(args.tasks) if args.tasks is not None else tuple(TASKS),
-        variants=_names(args.variants) if args.variants is not None else TRAIN_VARIANTS,
-        annotation=args.annotation,
-        play=args.play,
-        play_tasks=args.play_tasks,
-        chains=args.chains,
-        chain_length=args.chain_length,
-        embodiment=args.embodiment,
-        seed=args.seed,
-        image_size=args.image_size,
-        keep_failures=args.keep_failures,
-        max_steps=args.max_steps,
-    )
+    if args.recipe:
+        if args.episodes is not None:
+            raise SystemExit("grmg data generate: --recipe sets the episode counts; drop --episodes")
+        configs = policy_recipe(args.out, args.seed, args.image_size)
+    elif args.episodes is None:
+        raise SystemExit("grmg data generate: give --episodes N (or --recipe policy)")
+    else:
+        configs = [
+            GenerateConfig(
+                out=args.out,
+                episodes=args.episodes,
+                tasks=_names(args.tasks) if args.tasks is not None else tuple(TASKS),
+                variants=_names(args.variants) if args.variants is not None else TRAIN_VARIANTS,
+                annotation=args.annotation,
+                play=args.play,
+                play_tasks=args.play_tasks,
+                chains=args.chains,
+                chain_length=args.chain_length,
+                embodiment=args.embodiment,
+                seed=args.seed,
+                image_size=args.image_size,
+                keep_failures=args.keep_failures,
+                max_steps=args.max_steps,
+            )
+        ]
+    for config in configs:
+        code = _run_generate(config)
+        if code:
+            return code
+    return 0
+
+
+def _run_generate(config) -> int:
+    from tqdm import tqdm
+
+    from grmg.generation import GenerationError, generate
+
     try:
         config = config.resolved()
     except ValueError as e:
@@ -96,7 +115,12 @@ def register(data_sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="recordings folder to write into")
     p.add_argument(
-        "--episodes", required=True, type=int, metavar="N", help="number of episodes to write (of chains with --chains)"
+        "--episodes", type=int, metavar="N", help="number of episodes to write (of chains with --chains)"
+    )
+    p.add_argument(
+        "--recipe", choices=["policy"], help="policy: the shipped policy's training set in one command (all 20 "
+        "tasks, at least ~100 demonstrations each over A-C: 50 per task from resets, 210 chains, more pushes and "
+        "placings; --seed shifts it, default 0)"
     )
     p.add_argument("--tasks", metavar="A,B,...", help="comma-separated task names (default: all; see `grmg tasks`)")
     p.add_argument("--variants", metavar="A,B,C", help="comma-separated scene variants (default: A,B,C, D held out)")
