@@ -19,9 +19,11 @@ from grmg.agents.grmg_agent import GRMGAgent, GRMGSettings, generation_seed, reg
 from grmg.agents.instructions import load_instructions
 from grmg.evaluation.chains import evaluate
 from grmg.goalgen import GoalGenerator
+from grmg.images import resize_square
 from grmg.policy import Policy
 from grmg.progress import bin_of_progress, progress_prompt
 from grmg.sim.env import EnvConfig
+from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import reset_for, run_subtask
 from grmg.sim.tasks import TASKS, get_task
 
@@ -202,3 +204,31 @@ def test_instructions_file_is_validated(tmp_path: Path) -> None:
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(ValueError, match="not valid JSON"):
         load_instructions(tmp_path / "broken.json")
+
+
+def test_goal_sources_oracle_copy_and_blank(models: TinyModels, env) -> None:
+    policy, gen, _ = load(models)
+    task = get_task("open_drawer")
+    size = gen.config.image_size
+    reset_for(env, task, 3)
+    start = env.get_state()
+    agent = GRMGAgent(policy, gen, GRMGSettings(goal_source="oracle", seed=3))
+    agent.start_task(task, "open the drawer", env)
+    restored = env.get_state()
+    assert np.array_equal(restored.qpos, start.qpos) and restored.light_on == start.light_on  # put back
+    run_subtask(env, ExpertAgent(3), task, "open the drawer")  # what the oracle saw: the expert's final frame
+    expected = resize_square(env.observe().images["static"], size)
+    env.set_state(start)
+    agent.act(env.observe())
+    assert np.array_equal(agent.state.goal, expected) and agent.state.generations == 1
+
+    for source in ("copy", "blank"):
+        env.set_state(start)
+        agent = GRMGAgent(policy, gen, GRMGSettings(goal_source=source))
+        agent.start_task(task, "open the drawer", env)
+        obs = env.observe()
+        agent.act(obs)
+        want = resize_square(obs.images["static"], size) if source == "copy" else np.zeros((size, size, 3), np.uint8)
+        assert np.array_equal(agent.state.goal, want), source
+    with pytest.raises(ValueError, match="goal_source must be one of"):
+        GRMGSettings(goal_source="dreamt")
