@@ -111,17 +111,22 @@ def markdown(card: dict) -> str:
         "",
         "Changed region: pixels where any channel of the true goal differs from the current frame by more than",
         "25 of 255, dilated by 5x5; frames without such pixels are left out of it.",
-        "",
-        "## Chains of 5 tasks (CALVIN-style; success of the first k tasks in a row)",
-        "",
-        "| agent | variant | chains | 1 | 2 | 3 | 4 | 5 | avg len | wall s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    if card["chains"]:
+        lines += [
+            "",
+            "## Chains of 5 tasks (CALVIN-style; success of the first k tasks in a row)",
+            "",
+            "| agent | variant | chains | 1 | 2 | 3 | 4 | 5 | avg len | wall s |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
     for r in card["chains"]:
         rates = " | ".join(f"{100 * s:.0f}%" for s in r["success_rates"])
         lines.append(
             f"| {r['agent']} | {r['variant']} | {r['chains']} | {rates} | {r['avg_len']:.2f} | {r['wall_s']} |"
         )
+    if "study_table" in card:  # its own headings, one level down
+        lines += ["", *("#" + line if line.startswith("#") else line for line in card["study_table"].splitlines())]
     lines += ["", f"Agent settings: `{json.dumps(card['agent_settings'])}`", "", card["reading"], ""]
     return "\n".join(lines)
 
@@ -129,12 +134,13 @@ def markdown(card: dict) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", help="policy run or checkpoint folder")
-    ap.add_argument("--goalgen", help="goal generator run or checkpoint folder")
+    ap.add_argument("--goalgen", help="goal generator run or checkpoint folder (default: keep the shipped one)")
     ap.add_argument("--data", help="the goal generator's training folder (held-out episodes scored)")
     ap.add_argument("--data-command", default="", help="how --data was generated, for the card")
     ap.add_argument("--policy-command", default="", help="the policy's training command, for the card")
     ap.add_argument("--goalgen-command", default="", help="the goal generator's training command, for the card")
-    ap.add_argument("--chains", type=int, default=20, help="chains per variant and agent (default 20)")
+    ap.add_argument("--chains", type=int, default=20, help="chains per variant and agent (default 20; 0: none)")
+    ap.add_argument("--study", help="an agent_tasks.json of benchmarks/studies/agent_tasks.py to include (its .md too)")
     ap.add_argument("--variants", default="D,A", help="variants to run chains on (default D,A)")
     ap.add_argument("--workers", type=int, default=1, help="grmg eval --workers (default 1)")
     ap.add_argument("--reading", default="", help="a paragraph interpreting the results, for the card")
@@ -149,11 +155,15 @@ def main() -> int:
         (out / "eval.json").write_text(json.dumps(card, indent=1))
         (out / "MODEL_CARD.md").write_text(markdown(card))
         return 0
-    if not (args.policy and args.goalgen and args.data):
-        ap.error("--policy, --goalgen and --data are required (unless --card-only)")
-    training = {"policy": training_command(args.policy, "policy"), "goalgen": training_command(args.goalgen, "goalgen")}
+    if not (args.policy and args.data):
+        ap.error("--policy and --data are required (unless --card-only)")
+    kept = json.loads((out / "eval.json").read_text()) if not args.goalgen else {}
     for kind in ("policy", "goalgen"):
-        export_checkpoint(getattr(args, kind), out / kind, command=getattr(args, f"{kind}_command"))
+        if getattr(args, kind):
+            export_checkpoint(getattr(args, kind), out / kind, command=getattr(args, f"{kind}_command"))
+    training = {"policy": training_command(args.policy, "policy")}
+    training["goalgen"] = training_command(args.goalgen, "goalgen") if args.goalgen else kept["training"]["goalgen"]
+    goalgen_command = args.goalgen_command or kept.get("commands", {}).get("goalgen", "")
     goal, goal_wall = grmg(
         "eval",
         "--goal-images",
@@ -172,7 +182,7 @@ def main() -> int:
         ("scripted expert", ["--agent", "expert"]),
         ("random", ["--agent", "random"]),
     )
-    for variant in args.variants.split(","):
+    for variant in args.variants.split(",") if args.chains else []:
         for name, agent in agents:
             common = ["--variant", variant, "--chains", str(args.chains), "--workers", str(args.workers), "--quiet"]
             report, wall = grmg("eval", *agent, *common)
@@ -181,13 +191,16 @@ def main() -> int:
             print(f"{name} on {variant}: {report['success_rates']} ({wall:.0f} s)", flush=True)
     card = {
         "data_command": args.data_command,
-        "commands": {"policy": args.policy_command, "goalgen": args.goalgen_command},
+        "commands": {"policy": args.policy_command, "goalgen": goalgen_command},
         "training": training,
         "goal_images": goal,
         "chains": chains,
         "agent_settings": agent_settings,
         "reading": args.reading,
     }
+    if args.study:
+        card["study"] = json.loads(Path(args.study).read_text())
+        card["study_table"] = Path(args.study).with_suffix(".md").read_text()
     (out / "eval.json").write_text(json.dumps(card, indent=1))
     (out / "MODEL_CARD.md").write_text(markdown(card))
     print(markdown(card))
