@@ -232,7 +232,9 @@ def export_checkpoint(src: str | Path, dst: str | Path, dtype: torch.dtype = tor
     weights with floating tensors cast to ``dtype`` (float16 halves what is shipped; models load it into
     their float32 parameters), no training state. ``notes`` are added to config.json under "export"."""
     config, state = load_checkpoint(src)
-    config = {**config, "export": {"from": str(resolve_checkpoint(src)), "dtype": str(dtype).removeprefix("torch.")}}
+    # The source checkpoint's folder name (its step), not its path: a shipped file names no machine's folders.
+    origin = resolve_checkpoint(src).name
+    config = {**config, "export": {"from": origin, "dtype": str(dtype).removeprefix("torch.")}}
     config["export"].update(notes)
     state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
     return write_checkpoint(Path(dst), config, state)

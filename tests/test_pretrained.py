@@ -18,19 +18,26 @@ from grmg.checkpoint import export_checkpoint, load_checkpoint
 from grmg.cli import main
 from grmg.goalgen import GoalGenerator
 from grmg.policy import Policy
+from grmg.policy.backbone import weights_path
 from grmg.pretrained import ROOT, pretrained_dir, resolve
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.viz.sinks import verify_rrd
 
-SHIPPED_MB = 30  # "a few tens of MB at most" (issue 8)
+SHIPPED_MB = 30  # "a few tens of MB at most"
 
 
 @pytest.fixture(autouse=True)
 def no_pickle(monkeypatch: pytest.MonkeyPatch) -> None:
-    def refuse(*_a, **_k):
-        raise AssertionError("a shipped checkpoint was loaded through torch.load (pickle)")
+    """torch.load is refused except for the one state dict a package ships, the frozen backbone's
+    ImageNet weights, and that only with weights_only=True (no pickled code can run)."""
+    real = torch.load
 
-    monkeypatch.setattr(torch, "load", refuse)
+    def guarded(f, *a, **k):
+        if Path(f) == weights_path() and k.get("weights_only") is True:
+            return real(f, *a, **k)
+        raise AssertionError(f"{f} was loaded through torch.load (pickle)")
+
+    monkeypatch.setattr(torch, "load", guarded)
 
 
 def test_shipped_checkpoints_are_small_float16_safetensors_with_a_model_card() -> None:
@@ -75,7 +82,7 @@ def test_export_casts_weights_and_drops_training_state(tmp_path: Path) -> None:
     dst = export_checkpoint(src, tmp_path / "p32", dtype=torch.float32, command="test")
     config, state = load_checkpoint(dst)
     _, original = load_checkpoint(src)
-    assert config["export"] == {"from": str(src), "dtype": "float32", "command": "test"}
+    assert config["export"] == {"from": src.name, "dtype": "float32", "command": "test"}  # no machine path
     assert all(torch.equal(state[k], original[k].float()) for k in original)
     assert sorted(p.name for p in dst.iterdir()) == ["config.json", "model.safetensors"]
     assert json.loads((dst / "config.json").read_text())["model"] == config["model"]
