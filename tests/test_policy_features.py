@@ -16,7 +16,7 @@ from grmg.datasets import PolicyDataset
 from grmg.episodes import read_episode
 from grmg.generation import GenerateConfig, generate
 from grmg.images import resize_square
-from grmg.policy import Policy, get_config
+from grmg.policy import Policy, PolicyModel, get_config
 from grmg.policy.backbone import load_backbone, random_backbone, weights_path
 from grmg.policy.features import FeatureCache, FeatureWindows, FrameFeatures, Jitter, copy_jitters, encode
 from grmg.policy.state import to_env_actions
@@ -142,3 +142,19 @@ def test_policy_with_backbone_trains_and_acts_on_its_cached_features(recordings:
     expected = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], LITE).numpy()
     np.testing.assert_allclose(chunk, expected, atol=1e-5)
     assert progress == pytest.approx(float(out.progress[0, -1]), abs=1e-6)
+
+
+def test_the_no_text_ablation_never_reads_the_instruction_even_through_film() -> None:
+    torch.manual_seed(0)
+    b, t = 2, LITE.history
+    feats = lambda m: torch.randn(b, t, 112, m, m)  # noqa: E731
+    inputs = (feats(2), feats(1), torch.randn(b, t, 15), torch.randn(b, 112, 2, 2))
+    texts = torch.randn(2, b, 384)
+    has = torch.ones(b, dtype=torch.bool)
+    for use_text in (False, True):
+        model = PolicyModel(LITE.with_(use_text=use_text)).eval()
+        for p in model.images.text_film.parameters():  # as if trained: FiLM starts as the identity
+            torch.nn.init.normal_(p, std=0.1)
+        with torch.no_grad():
+            a, c = (model(*inputs, text, has).arm for text in texts)
+        assert torch.equal(a, c) != use_text
