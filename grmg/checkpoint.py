@@ -2,9 +2,16 @@
 
 A checkpoint is a folder:
 
-    config.json         {"format": "grmg-checkpoint", "version": 1, "task", "step", "model", "train"}
+    config.json         {"format": "grmg-checkpoint", "version": 1, "task", "step", "model", "train", "checksums"}
     model.safetensors   the weights inference uses (the EMA weights when the Trainer wrote it)
     train_state/        only in training checkpoints, see grmg/train/resume.py
+
+"checksums" maps each weight file (every ``*.safetensors`` in the folder, by its path in it) to its
+``{"sha256", "bytes"}``. safetensors itself notices a truncated or garbled header but not a flipped
+bit in tensor data, which would load silently as slightly wrong weights; so every load checks the
+file against its checksum first and refuses a mismatch with a one-line `CorruptCheckpoint` naming
+the file. Checkpoints written before checksums existed (the shipped ones in grmg/pretrained/default
+among them) have no "checksums" and still load: only safetensors' own header checks apply to them.
 
 A training run keeps them as `<run>/checkpoints/step_00000500/`. A folder is first written as
 `.tmp-<name>-<pid>`, every file and directory fsynced, then renamed into place, so a crash at any
@@ -18,6 +25,7 @@ reads a folder with `load_model_checkpoint`, which also refuses a checkpoint of 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -28,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 FORMAT = "grmg-checkpoint"
@@ -37,7 +46,13 @@ MODEL_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
 TRAIN_STATE = "train_state"
 RAW_MODEL_FILE = "model_raw.safetensors"
+CHECKSUMS = "checksums"
 _STEP_DIR = re.compile(r"^step_(\d+)$")
+
+
+class CorruptCheckpoint(ValueError):
+    """A weight file that does not match the checksum its config.json records, or is not readable
+    safetensors; the message is one line that starts with the file's path."""
 
 
 def cpu_copy(t: torch.Tensor) -> torch.Tensor:
@@ -94,18 +109,35 @@ def checkpoint_config(task: str, model_config: Mapping[str, Any], step: int | No
     }
 
 
+def file_digest(path: Path) -> str:
+    """The hex sha256 of a file, read in 1 MiB blocks so a large checkpoint is never held whole."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _checksums(folder: Path) -> dict[str, dict[str, Any]]:
+    return {
+        p.relative_to(folder).as_posix(): {"sha256": file_digest(p), "bytes": p.stat().st_size}
+        for p in sorted(folder.rglob("*.safetensors"))
+    }
+
+
 def write_checkpoint(
     path: Path,
     config: Mapping[str, Any],
     state_dict: Mapping[str, torch.Tensor],
     extra: Callable[[Path], None] | None = None,
 ) -> Path:
-    """Write config.json + model.safetensors (+ whatever `extra(folder)` adds) atomically at `path`."""
+    """Write model.safetensors (+ whatever `extra(folder)` adds) and then config.json, with the
+    checksum of every weight file, atomically at `path`."""
     with atomic_folder(path) as tmp:
-        (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=1))
         save_file({k: cpu_copy(v) for k, v in state_dict.items()}, str(tmp / MODEL_FILE), metadata={"format": "pt"})
         if extra is not None:
             extra(tmp)
+        (tmp / CONFIG_FILE).write_text(json.dumps({**config, CHECKSUMS: _checksums(tmp)}, indent=1))
     return Path(path)
 
 
@@ -137,7 +169,49 @@ def read_config(folder: Path) -> dict:
     return config
 
 
-def _problem(folder: Path, training: bool) -> str | None:
+def verify_file(folder: Path, name: str, config: Mapping[str, Any]) -> Path:
+    """``folder / name``, checked against the checksum `config` records for it (none recorded: not
+    checked). Raises `CorruptCheckpoint` for a file of another size or content."""
+    path = Path(folder) / name
+    checksums = config.get(CHECKSUMS) or {}
+    expected = checksums.get(name) if isinstance(checksums, dict) else None
+    if expected is None:
+        return path
+    if not isinstance(expected, dict) or not {"sha256", "bytes"} <= expected.keys():
+        raise CorruptCheckpoint(f"{Path(folder) / CONFIG_FILE}: malformed {CHECKSUMS} entry for {name}: {expected!r}")
+    try:
+        size = path.stat().st_size
+    except OSError as e:
+        raise CorruptCheckpoint(f"{path}: unreadable ({e.strerror})") from None
+    if size != expected["bytes"]:
+        raise CorruptCheckpoint(
+            f"{path}: corrupt weights: {size} bytes where {CONFIG_FILE} records {expected['bytes']} "
+            "(truncated or replaced)"
+        )
+    if file_digest(path) != expected["sha256"]:
+        raise CorruptCheckpoint(
+            f"{path}: corrupt weights: its sha256 differs from the one {CONFIG_FILE} records "
+            "(damaged on disk or in copying)"
+        )
+    return path
+
+
+def read_safetensors(path: Path, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """`safetensors.torch.load_file`, with an unreadable file reported as a `CorruptCheckpoint` naming it."""
+    try:
+        return load_file(str(path), device=str(device))
+    except (SafetensorError, OSError) as e:
+        raise CorruptCheckpoint(f"{path}: not a readable safetensors file ({e})") from None
+
+
+def read_weights(
+    folder: Path, name: str, config: Mapping[str, Any], device: str | torch.device = "cpu"
+) -> dict[str, torch.Tensor]:
+    """The tensors of one weight file of a checkpoint, after checking it against its checksum."""
+    return read_safetensors(verify_file(folder, name, config), device)
+
+
+def checkpoint_problem(folder: Path, training: bool) -> str | None:
     """Why `folder` is not a usable checkpoint, or None when it is."""
     try:
         read_config(folder)
@@ -160,7 +234,7 @@ def list_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
 def latest_checkpoint(run_dir: str | Path, training: bool = False) -> Path | None:
     """The newest complete checkpoint of a run (with resumable training state if `training`)."""
     for _, folder in reversed(list_checkpoints(run_dir)):
-        problem = _problem(folder, training)
+        problem = checkpoint_problem(folder, training)
         if problem is None:
             return folder
         warnings.warn(f"skipping checkpoint {problem}", stacklevel=2)
@@ -171,7 +245,7 @@ def resolve_checkpoint(path: str | Path) -> Path:
     """A checkpoint folder itself, or the newest one of a run folder."""
     path = Path(path)
     if (path / CONFIG_FILE).exists():
-        problem = _problem(path, training=False)
+        problem = checkpoint_problem(path, training=False)
         if problem:
             raise ValueError(problem)
         return path
@@ -191,15 +265,18 @@ def load_checkpoint(
     """(config, state_dict) of a checkpoint folder or of a run's newest checkpoint.
 
     The state dict is the inference (EMA) weights, or with `raw` the trained weights before averaging
-    (only training checkpoints have them). Reads safetensors and JSON only; never unpickles.
+    (only training checkpoints have them). Reads safetensors and JSON only; never unpickles. The file
+    is checked against the checksum in config.json first (a checkpoint without checksums, such as
+    the shipped ones, is loaded unchecked), so a truncated, garbled or bit-flipped file raises a
+    one-line `CorruptCheckpoint` naming it.
     """
     folder = resolve_checkpoint(path)
     config = read_config(folder)
-    weights = folder / TRAIN_STATE / RAW_MODEL_FILE if raw else folder / MODEL_FILE
-    if not weights.is_file():
+    name = f"{TRAIN_STATE}/{RAW_MODEL_FILE}" if raw else MODEL_FILE
+    if not (folder / name).is_file():
         why = "only training checkpoints hold raw weights" if raw else "missing"
-        raise FileNotFoundError(f"{weights}: not in this checkpoint ({why})")
-    return config, load_file(str(weights), device=str(device))
+        raise FileNotFoundError(f"{folder / name}: not in this checkpoint ({why})")
+    return config, read_weights(folder, name, config, device)
 
 
 def load_model_checkpoint(
@@ -231,7 +308,7 @@ def export_checkpoint(src: str | Path, dst: str | Path, dtype: torch.dtype = tor
     """An inference-only copy of a checkpoint (or a run's newest) at ``dst``: config.json and the EMA
     weights with floating tensors cast to ``dtype`` (float16 halves what is shipped; models load it into
     their float32 parameters), no training state. ``notes`` are added to config.json under "export"."""
-    config, state = load_checkpoint(src)
+    config, state = load_checkpoint(src)  # its checksums are replaced by those of the copy's files
     config = {**config, "export": {"from": str(resolve_checkpoint(src)), "dtype": str(dtype).removeprefix("torch.")}}
     config["export"].update(notes)
     state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}

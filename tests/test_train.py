@@ -7,7 +7,6 @@ import pickle
 import signal
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import pytest
@@ -198,7 +197,7 @@ def test_data_order_is_a_function_of_seed_and_step():
     assert not torch.equal(data[13]["x"], data[13 + 64]["x"])  # the same sample in another epoch gets new noise
 
 
-def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, no_unpickling):
+def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, no_unpickling, capsys):
     reference = Trainer(ToyRegression(), toy_config(), tmp_path / "ref", progress=False).fit()
     run = tmp_path / "run"
     proc = run_worker(str(run), "--kill-at", "13")
@@ -211,10 +210,8 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, no_unpickli
     foreign = step_dir(run, 99)  # a step folder with files missing is skipped, not trusted
     foreign.mkdir()
     (foreign / "config.json").write_text((step_dir(run, 10) / "config.json").read_text())
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        resumed = Trainer(ToyRegression(), toy_config(), run, progress=False).fit(resume=True)
-    assert any("step_00000099" in str(w.message) for w in caught)
+    resumed = Trainer(ToyRegression(), toy_config(), run, progress=False).fit(resume=True)
+    assert f"resume: skipping {foreign}: missing" in capsys.readouterr().err
     assert resumed.step == 20 and not torn.exists()
     assert_same_weights(resumed.model.state_dict(), reference.model.state_dict(), atol=1e-6)
     assert_same_weights(resumed.ema_model.state_dict(), reference.ema_model.state_dict(), atol=1e-6)

@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def register(train_sub: argparse._SubParsersAction) -> None:
-    from grmg.train.flags import add_config_flags
+    from grmg.train.flags import RESUME_HELP, add_config_flags
 
     p = train_sub.add_parser(
         "goalgen",
@@ -46,7 +46,7 @@ def register(train_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="run folder (refused if it holds checkpoints, unless --resume)")
     p.add_argument("--config", default="cpu", choices=["tiny", "cpu", "gpu"], help="model size (default cpu)")
     p.add_argument("--no-progress", action="store_true", help="ablation: prompts without the progress sentence")
-    p.add_argument("--resume", action="store_true", help="continue from the run folder's newest checkpoint")
+    p.add_argument("--resume", action="store_true", help=RESUME_HELP)
     p.add_argument("--variants", help="comma-separated scene variants to train on (default: all in the folder)")
     p.add_argument("--holdout", type=float, default=0.1, help="fraction of episodes held out by id (default 0.1)")
     p.add_argument("--cache", help="decoded-frame cache folder (default DATA/.cache/frames)")

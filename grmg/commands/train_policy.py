@@ -20,8 +20,8 @@ fully-annotated episodes (the paper's data-scarcity setting). --no-text and --no
 paper's ablations (goal image only; text only, GR-1-like).
 
 The run folder OUT gets log.jsonl and checkpoints/step_*/ (config.json, model.safetensors with the
-EMA weights, train_state/); --resume continues its newest checkpoint. The main settings of the shared
-loop are flags (--steps, --batch-size, --lr, --device, ...); their defaults depend on --config.
+EMA weights, train_state/); --resume continues its newest intact checkpoint. The main settings of the
+shared loop are flags (--steps, --batch-size, --lr, --device, ...); their defaults depend on --config.
 Under torchrun the same command trains with DistributedDataParallel.
 """
 
@@ -60,7 +60,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def register(models: argparse._SubParsersAction) -> None:
-    from grmg.train.flags import add_config_flags
+    from grmg.train.flags import RESUME_HELP, add_config_flags
 
     p = models.add_parser(
         "policy",
@@ -85,7 +85,7 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--no-text", action="store_true", help="ablation: goal image only, the text is never seen")
     p.add_argument("--no-goal-image", action="store_true", help="ablation: text only (GR-1-like)")
     p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default DATA/.cache/frames)")
-    p.add_argument("--resume", action="store_true", help="continue the run folder's newest checkpoint")
+    p.add_argument("--resume", action="store_true", help=RESUME_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_config_flags(p, presets=True)
     p.set_defaults(func=_cmd_train_policy)

@@ -34,6 +34,8 @@ FLAG_HELP = {
     "precision": "fp32 or bf16 (autocast on the forward pass and the loss)",
 }
 
+RESUME_HELP = "continue from the run folder's newest intact checkpoint (damaged ones are skipped with a warning)"
+
 
 def _optional_float(text: str) -> float | None:
     return None if text.lower() == "none" else float(text)

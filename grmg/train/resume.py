@@ -10,30 +10,42 @@ No generator state is stored because none is carried from one step to the next: 
 the global generators from (seed, step, rank) before every step and each dataset item from (seed,
 position) (grmg/train/sampler.py). The step is therefore the whole random state, and a run can even
 resume with a different number of processes.
+
+Every weight file is checked against the checksum in config.json (grmg/checkpoint.py) and read
+before anything is loaded into the model, so a corrupt checkpoint raises `CorruptCheckpoint` and
+leaves the freshly built objects as they were: `resume_newest` then tries the previous checkpoint.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 from torch import nn
 
 from grmg.checkpoint import (
     MODEL_FILE,
     RAW_MODEL_FILE,
     TRAIN_STATE,
+    CorruptCheckpoint,
     checkpoint_config,
+    checkpoint_problem,
     cpu_copy,
+    list_checkpoints,
     read_config,
+    read_weights,
     step_dir,
+    verify_file,
     write_checkpoint,
 )
 from grmg.train.config import TrainConfig
 from grmg.train.ema import EMA
 from grmg.train.tree import load_tree, save_tree
+
+STATE_TENSORS = "state.safetensors"  # what save_tree(folder, "state", ...) writes beside state.json
 
 
 @dataclass
@@ -78,20 +90,56 @@ def save_training_checkpoint(
 def restore_training_state(
     folder: Path, parts: TrainingState, train_config: TrainConfig, dataset_size: int
 ) -> tuple[int, list[str]]:
-    """Load a training checkpoint into freshly built objects; return (step, changed config fields)."""
+    """Load a training checkpoint into freshly built objects; return (step, changed config fields).
+
+    A corrupt weight file raises `CorruptCheckpoint` before any of `parts` is touched."""
     config = read_config(folder)
     saved = TrainConfig.from_json(config["train"], source=str(folder / "config.json"))
     changed = train_config.check_resumable_from(saved, str(folder))
-    state = load_tree(folder / TRAIN_STATE, "state")
+    device = str(next(parts.model.parameters()).device)
+    verify_file(folder, f"{TRAIN_STATE}/{STATE_TENSORS}", config)
+    state = load_tree(folder / TRAIN_STATE, "state", device)
     if state["data"]["dataset_size"] != dataset_size:
         raise ValueError(
             f"cannot resume from {folder}: it was trained on a dataset of {state['data']['dataset_size']} samples, "
             f"this one has {dataset_size}, so the data order would differ"
         )
-    device = str(next(parts.model.parameters()).device)
-    parts.model.load_state_dict(load_file(str(folder / TRAIN_STATE / RAW_MODEL_FILE), device=device))
-    parts.ema.model.load_state_dict(load_file(str(folder / MODEL_FILE), device=device))
+    raw = read_weights(folder, f"{TRAIN_STATE}/{RAW_MODEL_FILE}", config, device)
+    averaged = read_weights(folder, MODEL_FILE, config, device)
+    parts.model.load_state_dict(raw)
+    parts.ema.model.load_state_dict(averaged)
     parts.ema.load_state_dict(state["ema"])
     parts.optimizer.load_state_dict(state["optimizer"])
     parts.scheduler.load_state_dict(state["scheduler"])
     return int(state["step"]), changed
+
+
+@dataclass
+class Resumed:
+    """Where `resume_newest` continues: the checkpoint (None: none usable, start at step 0), its step,
+    the config fields that changed, and the newer checkpoints it skipped, with why."""
+
+    folder: Path | None
+    step: int
+    changed: list[str]
+    skipped: list[tuple[Path, str]]
+
+
+def resume_newest(
+    run_dir: Path, parts: TrainingState, train_config: TrainConfig, dataset_size: int, warn: Callable[[str], None]
+) -> Resumed:
+    """Restore the newest checkpoint of a run that is complete and intact, newest first; each one
+    skipped (files missing, or a `CorruptCheckpoint`) is reported through `warn` first. A checkpoint
+    of another run (changed settings, another dataset) still raises: that is not damage."""
+    skipped: list[tuple[Path, str]] = []
+    for _, folder in reversed(list_checkpoints(run_dir)):
+        problem = checkpoint_problem(folder, training=True)
+        if problem is None:
+            try:
+                step, changed = restore_training_state(folder, parts, train_config, dataset_size)
+                return Resumed(folder, step, changed, skipped)
+            except CorruptCheckpoint as e:
+                problem = str(e)
+        warn(f"resume: skipping {problem}")
+        skipped.append((folder, problem))
+    return Resumed(None, 0, [], skipped)

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import math
 import random
+import shutil
+import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,17 +25,18 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from grmg.checkpoint import latest_checkpoint, list_checkpoints, prune
+from grmg.checkpoint import CHECKPOINTS, latest_checkpoint, list_checkpoints, prune
 from grmg.train.config import TrainConfig
 from grmg.train.distributed import DistInfo, all_reduce_mean, barrier, init_distributed, shutdown
 from grmg.train.ema import EMA
-from grmg.train.resume import TrainingState, restore_training_state, save_training_checkpoint
+from grmg.train.resume import TrainingState, resume_newest, save_training_checkpoint
 from grmg.train.runlog import RunLog
 from grmg.train.sampler import PositionDataset, StepBatchSampler, derive_seed
 from grmg.train.schedule import make_scheduler
 from grmg.train.task import TrainTask
 
 _INIT_STREAM, _STEP_STREAM = 0x1417, 0x57E9
+UNUSABLE = "unusable"  # <run>/checkpoints/unusable/: where a resume moves the checkpoints it had to skip
 
 
 def seed_all(seed: int) -> None:
@@ -192,20 +196,36 @@ class Trainer:
                 f"{self.run_dir} already holds checkpoints (newest {existing[-1][1].name}): "
                 "resume it (--resume) or train into a new folder"
             )
-        folder = latest_checkpoint(self.run_dir, training=True) if resume else None
-        if folder is None:
+        if not resume:
             if info.is_main:
-                if resume:
-                    tqdm.write(f"resume: no complete checkpoint in {self.run_dir}, starting at step 0")
-                self.log.truncate_after(0)  # the log of a run that never checkpointed describes nothing kept
+                self.log.truncate_after(0)
             return 0
-        step, changed = restore_training_state(folder, parts, self.config, dataset_size)
-        if info.is_main:
-            self.log.truncate_after(step)
-            prune(self.run_dir, self.config.keep_checkpoints)  # also clears folders a crash left half-written
-            note = f" (changed: {', '.join(changed)})" if changed else ""
-            tqdm.write(f"resume: continuing {folder} at step {step}{note}")
-        return step
+        warn = (lambda message: tqdm.write(message, file=sys.stderr)) if info.is_main else (lambda message: None)
+        resumed = resume_newest(self.run_dir, parts, self.config, dataset_size, warn)
+        barrier(info)  # every rank has read its checkpoint before rank 0 moves or prunes any
+        if not info.is_main:
+            return resumed.step
+        self.log.truncate_after(resumed.step)  # a run that never checkpointed usably keeps no log either
+        self._set_aside([folder for folder, _ in resumed.skipped], warn)
+        if resumed.folder is None:
+            tqdm.write(f"resume: no complete checkpoint in {self.run_dir}, starting at step 0")
+            return 0
+        prune(self.run_dir, self.config.keep_checkpoints)  # also clears folders a crash left half-written
+        note = f" (changed: {', '.join(resumed.changed)})" if resumed.changed else ""
+        tqdm.write(f"resume: continuing {resumed.folder} at step {resumed.step}{note}")
+        return resumed.step
+
+    def _set_aside(self, folders: list[Path], warn: Callable[[str], None]) -> None:
+        """Move checkpoints a resume skipped out of the run's list, so pruning counts only usable ones
+        (the resumed one is never pruned for them) and they stay for inspection."""
+        if not folders:
+            return
+        aside = self.run_dir / CHECKPOINTS / UNUSABLE
+        aside.mkdir(exist_ok=True)
+        for folder in folders:
+            shutil.rmtree(aside / folder.name, ignore_errors=True)  # one set aside by an earlier resume
+            folder.rename(aside / folder.name)
+        warn(f"resume: moved {len(folders)} unusable checkpoint(s) to {aside}")
 
     def _log(self, info: DistInfo, step: int, lr: float, interval: _Interval, bar: tqdm) -> None:
         means = interval.means(info)  # every rank takes part in the all-reduce

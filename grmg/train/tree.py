@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
-from grmg.checkpoint import cpu_copy
+from grmg.checkpoint import cpu_copy, read_safetensors
 
 _TAGS = ("__tensor__", "__tuple__", "__items__")
 _SCALARS = (str, int, float, bool, type(None))
@@ -80,7 +80,7 @@ def load_tree(folder: Path, name: str, device: str | torch.device = "cpu") -> An
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"{json_path}: unreadable training state ({e})") from e
     tensor_path = folder / f"{name}.safetensors"
-    tensors = load_file(str(tensor_path), device=str(device)) if tensor_path.exists() else {}
+    tensors = read_safetensors(tensor_path, device) if tensor_path.exists() else {}
     try:
         return unflatten(structure, tensors)
     except KeyError as e:
