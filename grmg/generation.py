@@ -21,6 +21,12 @@ expert style, phrasing) derives from ``--seed``, ``i`` and the attempt number on
 and ``created``). An attempt whose setup is infeasible or whose demonstration fails is not written
 (failures are, with ``keep_failures``) and the next seed is tried.
 
+Generating into a folder that already holds episodes of the same ``--seed`` (a second run, or one
+that continues an interrupted run or asks for more episodes) does not write them twice: an episode
+whose (seed, task, variant, annotation, embodiment, source) is already in the folder is skipped
+before it is simulated (counted in ``GenerateReport.skipped``). The key is counted, not just looked
+up, because one chain may do the same task twice from the same seed.
+
 An exception or Ctrl-C while an episode is being written discards that episode's partial file: a
 generated episode is reproducible from its seed, so a truncated copy has no value. Only a kill
 that leaves no chance to clean up leaves a partial, which the recordings folder's recovery handles.
@@ -32,13 +38,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from grmg.episodes import EpisodeMeta, EpisodeWriter, new_episode_id
+from grmg.episodes import EpisodeMeta, EpisodeWriter, list_episodes, new_episode_id
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, Observation, TabletopEnv
@@ -157,6 +164,7 @@ class GenerateReport:
     done: int = 0  # episode indices finished: episodes, or chains with ``chains``
     failures_discarded: int = 0  # demonstrations that failed and were not written
     setups_infeasible: int = 0  # attempts skipped because the task could not be set up
+    skipped: int = 0  # episodes already in the folder (same seed, task, variant, ...), not written again
     wall_s: float = 0.0
     timing: Timing = field(default_factory=Timing)
     paths: list[Path] = field(default_factory=list)
@@ -164,6 +172,29 @@ class GenerateReport:
     @property
     def frames_per_s(self) -> float:
         return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+
+EpisodeKey = tuple[int | None, str, str, str, str, str]
+
+
+def episode_key(meta: EpisodeMeta) -> EpisodeKey:
+    """What makes a generated episode the same as another: everything its simulation depends on."""
+    return (meta.seed, meta.task, meta.variant, meta.annotation, meta.embodiment, meta.source)
+
+
+class _Existing:
+    """The keys of the episodes a folder held when generation started; `take` consumes one."""
+
+    def __init__(self, folder: Path) -> None:
+        entries = list_episodes(folder, recover=False) if folder.is_dir() else []
+        self.keys = Counter(episode_key(e.meta) for e in entries if e.meta is not None)
+
+    def take(self, meta: EpisodeMeta) -> bool:
+        key = episode_key(meta)
+        if self.keys[key] <= 0:
+            return False
+        self.keys[key] -= 1
+        return True
 
 
 class _Recorder:
@@ -212,9 +243,15 @@ def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, position:
     )
 
 
-def _record(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport) -> bool:
-    """Simulate and write one attempt; True when an episode was written."""
-    writer = EpisodeWriter(config.out, _meta(config, env, plan))
+def _record(
+    config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport, existing: _Existing
+) -> bool:
+    """Simulate and write one attempt; True when an episode was written or is already in the folder."""
+    meta = _meta(config, env, plan)
+    if existing.take(meta):
+        report.skipped += 1
+        return True
+    writer = EpisodeWriter(config.out, meta)
     try:
         recorder = _Recorder(env, writer, report.timing)
         if config.play:
@@ -246,16 +283,26 @@ def _record(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report:
         raise
 
 
-def _record_chain(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport) -> bool:
+def _record_chain(
+    config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport, existing: _Existing
+) -> bool:
     """One chain from a reset, each successful task written as its own episode; the chain stops
-    at the first failed task (that attempt is discarded). True when at least one episode was written."""
+    at the first failed task (that attempt is discarded). A task already in the folder is acted out
+    without recording, to reach the next one's start. True when at least one episode was written or
+    found already there."""
     env.reset(plan.seed)
     chain = sample_chain(facts_from_world(env.world_state()), np.random.default_rng(plan.seed), config.chain_length)
     agent = ExpertAgent(plan.seed)
-    written = 0
+    done = 0
     for position, task in enumerate(chain):
-        step_plan = dataclasses.replace(plan, task=task.name)
-        writer = EpisodeWriter(config.out, _meta(config, env, step_plan, position))
+        meta = _meta(config, env, dataclasses.replace(plan, task=task.name), position)
+        if existing.take(meta):
+            if not run_subtask(env, agent, task, max_steps=config.max_steps).success:
+                break  # recorded by a run that allowed more steps (--max-steps): the chain ends here now
+            report.skipped += 1
+            done += 1
+            continue
+        writer = EpisodeWriter(config.out, meta)
         try:
             recorder = _Recorder(env, writer, report.timing)
             result = run_subtask(env, agent, task, max_steps=config.max_steps, on_step=recorder)
@@ -272,8 +319,8 @@ def _record_chain(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, r
             raise
         report.frames += writer.frames
         report.episodes += 1
-        written += 1
-    return written > 0
+        done += 1
+    return done > 0
 
 
 def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None] | None = None) -> GenerateReport:
@@ -281,6 +328,7 @@ def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None
     one (progress bars). Raises GenerationError when an episode finds no usable seed."""
     config = config.resolved()
     report = GenerateReport()
+    existing = _Existing(Path(config.out))
     envs: dict[str, TabletopEnv] = {}
     started = time.perf_counter()
     try:
@@ -291,7 +339,7 @@ def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None
                     env_config = EnvConfig(plan.variant, config.image_size, render=False, embodiment=config.embodiment)
                     envs[plan.variant] = TabletopEnv(env_config)
                 record = _record_chain if config.chains else _record
-                if record(config, envs[plan.variant], plan, report):
+                if record(config, envs[plan.variant], plan, report, existing):
                     break
             else:
                 raise GenerationError(

@@ -113,6 +113,40 @@ def test_chain_episodes_are_labelled_tasks_that_start_where_the_last_ended(tmp_p
         np.testing.assert_allclose(after.states[0], before.states[-1], atol=1e-9)
 
 
+def _keys(folder: Path) -> Counter:
+    metas = [read_episode(p).meta for p in folder.glob("*.mcap")]
+    return Counter((m.seed, m.task, m.variant, m.annotation, m.embodiment, m.source) for m in metas)
+
+
+def test_a_second_run_with_the_same_seed_skips_what_is_there(tmp_path, capsys):
+    args = ["data", "generate", "--out", str(tmp_path), "--tasks", ",".join(FAST_TASKS), "--seed", "5"]
+    args += ["--image-size", str(SIZE)]
+    assert main([*args, "--episodes", "2"]) == 0
+    assert "skipped" not in capsys.readouterr().out
+    first = _keys(tmp_path)
+    assert main([*args, "--episodes", "3"]) == 0  # the same two, and one more
+    out = capsys.readouterr().out
+    assert "wrote 1 episodes" in out and "skipped 2 episodes already in" in out
+    keys = _keys(tmp_path)
+    assert sum(keys.values()) == 3 and set(keys.values()) == {1} and first.keys() < keys.keys()
+    other = generate(GenerateConfig(out=tmp_path, episodes=1, tasks=FAST_TASKS, seed=5, annotation="no_text",
+                                    image_size=SIZE))  # fmt: skip
+    assert (other.episodes, other.skipped) == (1, 0)  # another annotation is another episode
+
+
+def test_a_chain_continues_past_the_tasks_already_in_the_folder(tmp_path):
+    config = GenerateConfig(out=tmp_path, episodes=1, chains=True, chain_length=3, variants=("B",), image_size=SIZE)
+    first = sorted(generate(config).paths)
+    recorded = _keys(tmp_path)
+    first[-1].unlink()  # as if interrupted before the last task was saved
+    again = generate(config)
+    assert (again.skipped, again.episodes) == (2, 1)
+    (last,) = again.paths
+    assert _keys(tmp_path) == recorded  # the missing task again, nothing twice
+    # acted out unrecorded, the skipped tasks led to the same state: the new episode starts where they ended
+    np.testing.assert_allclose(read_episode(last).states[0], read_episode(first[1]).states[-1], atol=1e-9)
+
+
 def test_failures_are_retried_or_kept_on_request(tmp_path):
     with pytest.raises(GenerationError, match="lift_red_block on variant A"):
         generate(GenerateConfig(tmp_path / "x", 1, tasks=("lift_red_block",), image_size=SIZE, max_steps=3))

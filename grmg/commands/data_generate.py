@@ -25,7 +25,10 @@ demonstrations are retried with the next seed and not written, unless --keep-fai
   --embodiment hand       a floating gripper with no arm doing the same tasks: the stand-in for
                           human videos, so it stores no actions
 
-At the end it prints the episodes and frames written and the frames per second (wall time).
+Episodes already in DIR with the same seed, task, variant, annotation, embodiment and source (from
+an earlier run with the same --seed) are skipped, not written twice: running again with a larger
+--episodes adds only the new ones. At the end it prints the episodes and frames written, the frames
+per second (wall time) and how many were skipped.
 """
 
 
@@ -65,7 +68,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
     def progress(report) -> None:
         bar.update(report.done - bar.n)
-        bar.set_postfix(episodes=report.episodes, frames=report.frames, failed=report.failures_discarded)
+        bar.set_postfix(
+            episodes=report.episodes, frames=report.frames, failed=report.failures_discarded, skipped=report.skipped
+        )
 
     sigterm_as_interrupt()  # a stopped job discards the episode in progress, as Ctrl+C does
     try:
@@ -82,6 +87,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         f"wrote {report.episodes} episodes, {report.frames} frames to {config.out} in {report.wall_s:.1f} s: "
         f"{report.frames_per_s:.1f} frames/s"
     )
+    if report.skipped:
+        print(f"skipped {report.skipped} episodes already in {config.out} (same --seed)")
     skipped = f"{report.failures_discarded} failed demonstrations, {report.setups_infeasible} infeasible setups"
     print(f"not written: {skipped}")
     return 0
