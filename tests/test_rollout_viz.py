@@ -113,7 +113,11 @@ def test_rollout_saves_a_verified_recording(models: TinyModels, tmp_path: Path, 
     out = tmp_path / "rollout.rrd"
     args = ["rollout", *agent_args(models), "--task", "open_drawer", "--variant", "D", "--max-steps", "6"]
     assert main([*args, "--save", str(out)]) == 0
-    assert "goal images generated" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "goal images generated" in printed.out
+    bar = printed.err.split("\r")[-1]  # the progress bar's final state: subtask, steps, goals, outcome
+    assert bar.startswith("subtask 1/1 open_drawer") and "6/6" in bar and "goals=1" in bar
+    assert "outcome=failure" in bar or "outcome=success" in bar
     verify_rrd(out)
     assert rrd_entities(out) >= ROLLOUT_ENTITIES
     assert len(rrd_rows(out, "/camera/static", "EncodedImage:blob")) == 6
@@ -126,12 +130,14 @@ def test_rollout_saves_a_verified_recording(models: TinyModels, tmp_path: Path, 
     free = tmp_path / "free.rrd"
     assert main(["rollout", *agent_args(models), "--instruction", "wipe the table", "--max-steps", "3", "--save",
                  str(free)]) == 0  # fmt: skip
-    assert "no success predicate" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "no success predicate" in printed.out and "outcome=no success predicate" in printed.err
     assert [t for _, t in rrd_rows(free, "/instruction", "TextDocument:text")] == [["wipe the table"]]
     with pytest.raises(SystemExit, match="--task NAME or --instruction"):
         main(["rollout", *agent_args(models), "--save", str(tmp_path / "x.rrd")])
-    with pytest.raises(SystemExit, match=r"--save OUT\.rrd or --serve"):
-        main(["rollout", *agent_args(models), "--task", "open_drawer"])
+    assert main(["rollout", *agent_args(models), "--task", "open_drawer", "--max-steps", "2", "--quiet", "--save",
+                 str(tmp_path / "quiet.rrd")]) == 0  # fmt: skip
+    assert capsys.readouterr().err == ""
 
 
 def test_viz_shows_an_episode_with_ground_truth(models: TinyModels, tmp_path: Path) -> None:
@@ -208,16 +214,19 @@ def _group_alive(pgid: int) -> bool:
 
 
 @pytest.mark.parametrize(
-    ("command", "stop"),
-    [("viz", signal.SIGINT), ("viz", signal.SIGTERM), ("rollout", signal.SIGTERM)],
-    ids=["viz-sigint", "viz-sigterm", "rollout-sigterm"],
+    ("command", "stop", "flags"),
+    [("viz", signal.SIGINT, ["--serve"]), ("viz", signal.SIGTERM, []), ("rollout", signal.SIGTERM, [])],
+    ids=["viz-sigint", "viz-sigterm-by-default", "rollout-sigterm-by-default"],
 )
-def test_serve_streams_until_stopped_and_takes_its_viewer_down(models: TinyModels, command: str, stop: int) -> None:
+def test_serve_streams_until_stopped_and_takes_its_viewer_down(
+    models: TinyModels, command: str, stop: int, flags: list[str]
+) -> None:
+    """Served with --serve, or without --save or --serve at all (the default)."""
     if command == "viz":
         args = ["viz", str(sorted(models.data.glob("*.mcap"))[0])]
     else:
         args = ["rollout", *agent_args(models), "--task", "open_drawer", "--max-steps", "2"]
-    cmd = [sys.executable, "-m", "grmg.cli", *args, "--serve"]
+    cmd = [sys.executable, "-m", "grmg.cli", *args, *flags]
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=Path(__file__).parents[1]
     )
@@ -225,7 +234,7 @@ def test_serve_streams_until_stopped_and_takes_its_viewer_down(models: TinyModel
         lines = []
         while not (lines and lines[-1].startswith("serving")):
             line = proc.stdout.readline()
-            assert line, f"grmg {command} --serve ended early: {lines}"
+            assert line, f"grmg {command} {flags} ended early: {lines}"
             lines.append(line.strip())
         url = next(x for x in lines if x.startswith("Rerun web viewer: ")).split(": ", 1)[1]
         assert url.startswith("http://127.0.0.1:")

@@ -4,19 +4,18 @@ from __future__ import annotations
 
 import argparse
 
-from grmg.commands.rerun_output import add_output_options, check_output, finish_output, open_output
+from grmg.commands.rerun_output import add_output_options, finish_output, open_output
 
 _DESCRIPTION = """\
 Show a recorded episode (.mcap) in Rerun with the layout of `grmg rollout`: both cameras, the true
 static frame N steps ahead where a rollout shows the generated goal image, the ground-truth progress
 (t+1)/length where a rollout shows the predicted one, the recorded actions, the end effector's path
-and the episode's description. --save writes an .rrd file; --serve starts Rerun's web viewer on
-127.0.0.1.
+and the episode's description. --save writes an .rrd file; without it (or with --serve) Rerun's web
+viewer is served on 127.0.0.1 and its URL printed.
 """
 
 
 def _cmd_viz(args: argparse.Namespace) -> int:
-    check_output(args, "grmg viz")
     from grmg.episodes import read_episode
     from grmg.episodes.errors import EpisodeError
     from grmg.goalgen.config import GoalGenConfig
