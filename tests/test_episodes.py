@@ -9,8 +9,10 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -29,6 +31,7 @@ from grmg.episodes import (
 )
 from grmg.episodes.channels import CHANNELS, required_topics
 from grmg.episodes.codec import encode_step
+from grmg.episodes.reader import check_episode
 from grmg.sim.env import EnvConfig, TabletopEnv
 
 REPO = Path(__file__).resolve().parents[1]
@@ -244,6 +247,20 @@ def test_wrong_schema_version_missing_channel_and_count_mismatch(tmp_path, frame
         read_episode(short)
     assert str(short) in str(info.value) and "'/state': 2" in str(info.value)
     assert read_episode(forge(tmp_path / "ok.mcap", record, frames[:3], topics)).meta == meta
+
+
+def test_check_episode_checks_what_read_episode_does_without_keeping_images(tmp_path, frames):
+    path = write(tmp_path, make_meta(), frames)
+    full, checked = read_episode(path), check_episode(path)
+    assert checked.images == {} and checked.jpegs == {} and len(checked) == len(full)
+    assert np.array_equal(checked.states, full.states) and np.array_equal(checked.actions, full.actions)
+    halves = [(replace(obs, images={c: cv2.resize(im, (32, 32)) for c, im in obs.images.items()}) if i >= 6 else obs, a)
+              for i, (obs, a) in enumerate(frames)]  # fmt: skip
+    mixed = write(tmp_path, make_meta(), halves)
+    for read in (read_episode, check_episode):
+        with pytest.raises(EpisodeError, match="cannot decode messages") as info:
+            read(mixed)
+        assert str(mixed) in str(info.value)
 
 
 CHILD = textwrap.dedent(

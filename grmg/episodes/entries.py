@@ -2,7 +2,7 @@
 
 Two ways to fill it: ``summary_entry`` reads only the MCAP summary (metadata and message statistics,
 no message data), which is what ``list`` needs for a folder of hours of recordings; ``full_entry``
-reads and decodes every message with ``read_episode``, which is what ``verify`` promises. Both turn
+reads and decodes every message with ``check_episode``, which is what ``verify`` promises. Both turn
 every problem with the file into ``error`` instead of raising, so one bad file never hides the rest.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 from grmg.episodes.channels import TOPIC_CAMERA, required_topics
 from grmg.episodes.errors import EpisodeError
 from grmg.episodes.layout import id_of
-from grmg.episodes.reader import read_episode, read_meta, read_summary
+from grmg.episodes.reader import check_episode, read_meta, read_summary
 from grmg.episodes.schema import EpisodeMeta
 
 
@@ -82,7 +82,7 @@ def _from_summary(path: Path, entry_id: str) -> EpisodeEntry:
 
 
 def _from_episode(path: Path, entry_id: str) -> EpisodeEntry:
-    episode = read_episode(path)
+    episode = check_episode(path)  # decoded images are checked, not kept: a long recording fits in memory
     meta, times = episode.meta, episode.timestamps_ns
     duration = _duration(int(times[0]), int(times[-1]), len(episode), meta.control_hz)
     return EpisodeEntry(path, entry_id, meta, len(episode), duration, _id_problem(entry_id, meta))
@@ -95,5 +95,5 @@ def summary_entry(path: Path) -> EpisodeEntry:
 
 
 def full_entry(path: Path) -> EpisodeEntry:
-    """The thorough entry: every message read, checked and decoded (``read_episode``)."""
+    """The thorough entry: every message read, checked and decoded (``check_episode``)."""
     return _entry(path, _from_episode)

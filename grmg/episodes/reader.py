@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -128,7 +129,26 @@ def read_episode(path: str | Path, decode_images: bool = True) -> Episode:
 
     ``decode_images=False`` leaves ``images`` empty and returns the JPEG payloads in ``jpegs``
     instead: data loaders that decode on demand (and resize) should not pay for decoding twice."""
-    path = Path(path)
+    return _read(Path(path), "decode" if decode_images else "jpeg")
+
+
+def check_episode(path: str | Path) -> Episode:
+    """Everything ``read_episode`` checks, every image decoded, but no image kept (``images`` and
+    ``jpegs`` are empty): verifying a long recording then needs memory for its compressed messages,
+    not for its decoded frames, which are about ten times larger (a 10-minute recording at 128 px
+    decodes to 590 MB)."""
+    return _read(Path(path), "check")
+
+
+def _check_images(cam: str, payloads: Iterable[bytes]) -> None:
+    """Decode each image and drop it; all must have one size, as stacking them would demand."""
+    sizes = {decode_jpeg(data).shape for data in payloads}
+    if len(sizes) > 1:
+        raise ValueError(f"{TOPIC_CAMERA[cam]} holds images of different sizes: {sorted(sizes)}")
+
+
+def _read(path: Path, images_mode: str) -> Episode:
+    """``images_mode``: "decode" (keep the decoded images), "jpeg" (keep the payloads), "check"."""
     raw = scan(path, tolerate_truncation=False)
     if not raw.complete:
         raise EpisodeError(path, "truncated: no MCAP footer (an unfinished recording? see recover_partial)")
@@ -159,10 +179,12 @@ def read_episode(path: str | Path, decode_images: bool = True) -> Episode:
                 raise ValueError(f"{TOPIC_CAMERA[cam]} has a frame_id other than {cam!r}")
             if any(msg.format.lower() not in ("jpeg", "jpg") for msg in msgs):
                 raise ValueError(f"{TOPIC_CAMERA[cam]} holds a format other than jpeg")
-            if decode_images:
+            if images_mode == "decode":
                 images[cam] = np.stack([decode_jpeg(msg.data) for msg in msgs])
-            else:
+            elif images_mode == "jpeg":
                 jpegs[cam] = [msg.data for msg in msgs]
+            else:
+                _check_images(cam, (msg.data for msg in msgs))
         has_state = TOPIC_STATE in topics
         states = np.stack([decode_state(m.data) for m in raw.messages[TOPIC_STATE]]) if has_state else None
         poses = np.stack([decode_pose(m.data) for m in raw.messages[TOPIC_EE_POSE]]) if has_state else None

@@ -18,7 +18,7 @@ from grmg.episodes.channels import required_topics
 from grmg.episodes.errors import EpisodeError
 from grmg.episodes.locks import claim
 from grmg.episodes.mcapio import EpisodeMcap, durable_mkdir, fsync_dir, publish
-from grmg.episodes.reader import check_channels, read_episode, scan
+from grmg.episodes.reader import check_channels, check_episode, scan
 from grmg.episodes.writer import EPISODE_SUFFIX, PARTIAL_SUFFIX, WriterConfig
 
 QUARANTINE = "quarantine"
@@ -106,7 +106,7 @@ def _recover_claimed(path: Path, config: WriterConfig | None) -> RecoveryResult:
                 out.add(topic, step, log_time, data)
         out.finish(None)
     try:
-        read_episode(tmp)  # never publish something the reader would reject
+        check_episode(tmp)  # never publish something the reader would reject
     except EpisodeError as e:
         tmp.unlink()  # a copy we just made; the partial itself is kept
         return give_up(f"rebuilt file failed validation: {e.reason}")

@@ -4,7 +4,7 @@ The label lives in the ``episode`` metadata record, but an MCAP file cannot be e
 without risking the recording, so a relabel writes a complete new file next to the original,
 ``<id>.mcap.relabel``, copying every schema, channel, message and attachment record as the bytes it
 read (only the chunks around them are compressed again), then fsyncs it, checks it with
-``read_episode``, and renames it over ``<id>.mcap`` with ``os.replace``. A process killed at any
+``check_episode``, and renames it over ``<id>.mcap`` with ``os.replace``. A process killed at any
 moment leaves either the old file or the new one, complete; a leftover ``.relabel`` copy is removed
 (or quarantined, if its original has vanished) by ``clean_relabel_leftovers`` when the folder is
 next opened. From its creation to its rename the copy holds an exclusive ``flock``
@@ -30,7 +30,7 @@ from grmg.episodes.labels import validate_label
 from grmg.episodes.layout import RELABEL_SUFFIX, episode_path
 from grmg.episodes.locks import claim, create_locked
 from grmg.episodes.mcapio import fsync_dir
-from grmg.episodes.reader import PARSE_ERRORS, read_episode, read_meta
+from grmg.episodes.reader import PARSE_ERRORS, check_episode, read_meta
 from grmg.episodes.recovery import quarantine
 from grmg.episodes.schema import METADATA_NAME, EpisodeMeta
 from grmg.episodes.writer import WriterConfig
@@ -69,7 +69,7 @@ def relabel(folder: str | Path, episode_id: str, text: str | None) -> EpisodeMet
             _copy_with_meta(path, fh, new)
             fh.flush()
             os.fsync(fh.fileno())
-            read_episode(tmp)  # never replace a good episode by something the reader would reject
+            check_episode(tmp)  # never replace a good episode by something the reader would reject
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
