@@ -51,8 +51,9 @@ _STEP_DIR = re.compile(r"^step_(\d+)$")
 
 
 class CorruptCheckpoint(ValueError):
-    """A weight file that does not match the checksum its config.json records, or is not readable
-    safetensors; the message is one line that starts with the file's path."""
+    """A damaged checkpoint file: a weight file that does not match the checksum its config.json
+    records or is not readable safetensors, or unreadable training state; the message is one line
+    that starts with the file's path."""
 
 
 def cpu_copy(t: torch.Tensor) -> torch.Tensor:

@@ -118,6 +118,7 @@ def test_policy_and_goal_generator_loads_name_the_damaged_file(tmp_path: Path, d
         ("model.safetensors", "bit flip"),
         ("train_state/model_raw.safetensors", "truncated"),
         ("train_state/state.safetensors", "random"),
+        ("train_state/state.json", "truncated"),  # not a weight file, but damage all the same
     ],
 )
 def test_resume_skips_a_corrupt_newest_checkpoint(tmp_path: Path, capsys, damaged: str, damage: str) -> None:

@@ -101,8 +101,9 @@ def test_stats_per_task_annotation_variant_embodiment_and_source(capsys, folder,
 
 
 def test_verify_exit_codes(capsys, folder):
-    code, out, _ = run(capsys, "data", "verify", str(folder))
-    assert code == 0 and out.splitlines()[:2] == ["ok   ep-a.mcap", "ok   ep-b.mcap"]
+    code, out, err = run(capsys, "data", "verify", str(folder))
+    assert code == 0 and out.splitlines()[:2] == ["ok   ep-a.mcap", "ok   ep-b.mcap"] and "verify" in err
+    assert run(capsys, "data", "verify", str(folder), "--quiet")[1:] == (out, "")  # the same, without the bar
     data = (folder / "ep-a.mcap").read_bytes()
     (folder / "ep-c.mcap").write_bytes(data[:-100])
     code, out, _ = run(capsys, "data", "verify", str(folder), "--json")

@@ -124,8 +124,9 @@ def test_a_second_run_with_the_same_seed_skips_what_is_there(tmp_path, capsys):
     assert main([*args, "--episodes", "2"]) == 0
     assert "skipped" not in capsys.readouterr().out
     first = _keys(tmp_path)
-    assert main([*args, "--episodes", "3"]) == 0  # the same two, and one more
-    out = capsys.readouterr().out
+    assert main([*args, "--episodes", "3", "--quiet"]) == 0  # the same two, and one more
+    out, err = capsys.readouterr()
+    assert err == ""  # --quiet: no bar
     assert "wrote 1 episodes" in out and "skipped 2 episodes already in" in out
     keys = _keys(tmp_path)
     assert sum(keys.values()) == 3 and set(keys.values()) == {1} and first.keys() < keys.keys()

@@ -64,10 +64,24 @@ def test_shipped_models_load_and_act() -> None:
 def test_rollout_without_checkpoints_uses_the_shipped_ones(tmp_path: Path, capsys) -> None:
     out = tmp_path / "rollout.rrd"
     assert main(["rollout", "--task", "open_drawer", "--variant", "A", "--max-steps", "4", "--save", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "shipped default checkpoints" in printed and "goal images generated" in printed
+    printed = capsys.readouterr()
+    assert "shipped default checkpoints" in printed.err and "goal images generated" in printed.out
     verify_rrd(out)
     assert len(rrd_rows(out, "/camera/static", "EncodedImage:blob")) == 4
+
+
+def test_eval_json_without_checkpoints_prints_only_json_on_stdout(capsys) -> None:
+    args = ["eval", "--agent", "grmg", "--variant", "A", "--chains", "1", "--max-steps", "2", "--json"]
+    assert main(args) == 0
+    printed = capsys.readouterr()
+    summary = json.loads(printed.out)  # the notice went to stderr, so stdout pipes into a JSON reader
+    assert summary["settings"]["agent"]["policy"] == "default" and "shipped default checkpoints" in printed.err
+    assert main([*args, "--quiet"]) == 0
+    printed = capsys.readouterr()
+    assert json.loads(printed.out)["avg_len"] == summary["avg_len"]
+    assert printed.err.strip().splitlines() == [
+        "grmg eval: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)"
+    ]  # no bar
 
 
 def test_export_casts_weights_and_drops_training_state(tmp_path: Path) -> None:

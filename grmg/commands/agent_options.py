@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def add_goalgen_options(g: argparse._ArgumentGroup) -> None:
@@ -59,7 +60,10 @@ def agent_factory(args: argparse.Namespace, command: str):
     policy, goalgen = args.policy, args.goalgen
     if not policy:
         policy, goalgen = "default", goalgen or "default"
-        print(f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)")
+        print(  # stderr: stdout is for results (`grmg eval --json` pipes it)
+            f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)",
+            file=sys.stderr,
+        )
     settings = GRMGSettings(
         regenerate_every=args.regenerate_every,
         temporal_ensemble=args.ensemble,

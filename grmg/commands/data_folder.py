@@ -108,7 +108,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from grmg.episodes.folder import verify_folder
 
     try:
-        entries = verify_folder(args.dir, progress=not args.json)
+        entries = verify_folder(args.dir, progress=not (args.json or args.quiet))
     except USER_ERRORS as e:
         raise _fail("verify", e) from None
     if args.json:
@@ -189,6 +189,7 @@ def register(data_sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("dir", help="recordings folder")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_verify)
 
     p = data_sub.add_parser(

@@ -64,7 +64,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise SystemExit(f"grmg data generate: {e}") from None
     unit = "chain" if config.chains else "episode"
-    bar = tqdm(total=config.episodes, desc=f"generate {config.embodiment} {config.annotation}", unit=unit)
+    desc = f"generate {config.embodiment} {config.annotation}"
+    bar = tqdm(total=config.episodes, desc=desc, unit=unit, disable=args.quiet)
 
     def progress(report) -> None:
         bar.update(report.done - bar.n)
@@ -117,4 +118,5 @@ def register(data_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--image-size", type=int, default=128, metavar="PX", help="camera image size (default 128)")
     p.add_argument("--keep-failures", action="store_true", help="also write failed demonstrations (success=false)")
     p.add_argument("--max-steps", type=int, default=150, metavar="N", help="control steps per task (default 150)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)

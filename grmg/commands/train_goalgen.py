@@ -24,7 +24,7 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise SystemExit(f"grmg train goalgen: {e}") from None
     cache = None if args.no_cache else Path(args.cache or default_cache_dir(data))
-    task = GoalGenTask(data, config, selection, cache, seed=train_config.seed)
+    task = GoalGenTask(data, config, selection, cache, seed=train_config.seed, progress=not args.quiet)
     result = fit_or_exit("grmg train goalgen", task, train_config, args.out, args.resume, args.quiet)
     if result.rank == 0:
         print(f"trained to step {result.step}; checkpoint {result.checkpoint}")
@@ -51,6 +51,6 @@ def register(train_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--holdout", type=float, default=0.1, help="fraction of episodes held out by id (default 0.1)")
     p.add_argument("--cache", help="decoded-frame cache folder (default DATA/.cache/frames)")
     p.add_argument("--no-cache", action="store_true", help="decode JPEGs on every access instead")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     add_config_flags(p, presets=True)
     p.set_defaults(func=_run)

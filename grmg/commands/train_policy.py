@@ -48,6 +48,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
             variants=_names(args.variants),
             init=args.init,
             cache_dir=args.cache or default_cache_dir(args.data),
+            progress=not args.quiet,
         )
     except (TypeError, ValueError) as e:
         raise SystemExit(f"grmg train policy: {e}") from None
@@ -86,6 +87,6 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--no-goal-image", action="store_true", help="ablation: text only (GR-1-like)")
     p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default DATA/.cache/frames)")
     p.add_argument("--resume", action="store_true", help=RESUME_HELP)
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     add_config_flags(p, presets=True)
     p.set_defaults(func=_cmd_train_policy)

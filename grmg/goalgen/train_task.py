@@ -40,8 +40,11 @@ class GoalGenTask(TrainTask):
         selection: Selection | None = None,
         cache_dir: str | Path | None = None,
         seed: int = 0,
+        progress: bool = True,
     ) -> None:
+        """``progress``: a bar while the episodes load (`--quiet` turns it off)."""
         self.data = Path(data)
+        self.progress = progress
         self.config = config
         self.selection = selection or Selection()
         self.cache_dir = cache_dir
@@ -58,7 +61,7 @@ class GoalGenTask(TrainTask):
 
     def _dataset(self, split: str) -> GoalGenDataset:
         selection = replace(self.selection, split=split)
-        return GoalGenDataset.from_folder(self.data, selection, self.data_config, self.cache_dir, progress=True)
+        return GoalGenDataset.from_folder(self.data, selection, self.data_config, self.cache_dir, self.progress)
 
     def dataset(self) -> GoalGenDataset:
         ds = self._dataset("train")

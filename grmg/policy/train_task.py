@@ -74,6 +74,7 @@ class PolicyTask(TrainTask):
     cache_dir: Path | None = None  # decoded-frame cache; None decodes JPEGs on every read
     feature_dir: Path | None = None  # backbone-feature cache (configs with a backbone); None: DATA/.cache/features
     text_encoder: SentenceEncoder | None = None  # None: the frozen MiniLM on the CPU
+    progress: bool = True  # bars while the backbone-feature cache is built (`--quiet` turns them off)
 
     name = TASK_NAME
 
@@ -104,7 +105,7 @@ class PolicyTask(TrainTask):
         if not self.config.backbone:
             return ds
         cache = FeatureCache(self.feature_dir or Path(self.data) / ".cache" / "features", self.config)
-        return FeatureWindows(ds, cache, progress=True)
+        return FeatureWindows(ds, cache, progress=self.progress)
 
     def collate(self, samples: list[Any]) -> dict[str, Any]:
         batch = default_collate(samples)

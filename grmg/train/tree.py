@@ -16,7 +16,7 @@ from typing import Any
 import torch
 from safetensors.torch import save_file
 
-from grmg.checkpoint import cpu_copy, read_safetensors
+from grmg.checkpoint import CorruptCheckpoint, cpu_copy, read_safetensors
 
 _TAGS = ("__tensor__", "__tuple__", "__items__")
 _SCALARS = (str, int, float, bool, type(None))
@@ -78,10 +78,10 @@ def load_tree(folder: Path, name: str, device: str | torch.device = "cpu") -> An
     try:
         structure = json.loads(json_path.read_text())
     except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"{json_path}: unreadable training state ({e})") from e
+        raise CorruptCheckpoint(f"{json_path}: unreadable training state ({e})") from e
     tensor_path = folder / f"{name}.safetensors"
     tensors = read_safetensors(tensor_path, device) if tensor_path.exists() else {}
     try:
         return unflatten(structure, tensors)
     except KeyError as e:
-        raise ValueError(f"{tensor_path}: tensor {e} named in {json_path.name} is missing") from e
+        raise CorruptCheckpoint(f"{tensor_path}: tensor {e} named in {json_path.name} is missing") from e
