@@ -148,11 +148,11 @@ def loop_rate(started: list[float], hz: float) -> dict[str, float]:
     in_band = [abs(w / hz - 1) <= RATE_TOLERANCE for w in windows]
     return {
         "steps": len(t),
-        "rate_hz": (len(t) - 1) / span if span > 0 else float("nan"),
-        "window_min_hz": min(windows, default=float("nan")),
-        "window_max_hz": max(windows, default=float("nan")),
+        "rate_hz": float((len(t) - 1) / span) if span > 0 else float("nan"),
+        "window_min_hz": float(min(windows, default=float("nan"))),
+        "window_max_hz": float(max(windows, default=float("nan"))),
         "windows": len(windows),
-        "windows_within_5pct": sum(in_band),
+        "windows_within_5pct": int(sum(in_band)),
         "max_gap_ms": float(gaps.max() * 1e3) if len(gaps) else float("nan"),
         "late_steps": int(np.count_nonzero(gaps > 1.5 / hz)),
     }
@@ -337,7 +337,21 @@ def report(result: LoadResult, hz: float) -> str:
     )
     received = ", ".join(f"{mb:.0f}" for mb in result.received_mb)
     table = markdown_table(title, ["recording", "measure", "value"], rows)
-    return f"{table}\nMB received per scripted watching tab: {received}\n"
+    return f"{table}\nMB received per scripted watching tab: {received}\n\n{rss_by_minute(result)}"
+
+
+def rss_by_minute(result: LoadResult) -> str:
+    """The server's RSS over the run, one sample a minute (every sample is in the JSON)."""
+    lines = ["Server RSS (MB) over the run, one sample a minute:", ""]
+    for name in dict.fromkeys(phase for _, _, phase in result.rss_samples):
+        samples = [(t, mb) for t, mb, phase in result.rss_samples if phase == name]
+        start, shown, values = samples[0][0], -60.0, []
+        for t, mb in samples:
+            if t - start - shown >= 60.0:
+                shown = t - start
+                values.append(f"{mb:.0f}")
+        lines.append(f"- {name}: {' '.join(values)}")
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:

@@ -5,7 +5,9 @@ The benchmark's rates and memory figures are reported by the script, never asser
 
 from __future__ import annotations
 
+import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
@@ -27,6 +29,7 @@ def test_every_control_step_is_one_frame_of_a_verified_episode_while_tabs_watch(
     assert len(episode) == recording.frames and episode.meta.source == "teleop" and not episode.meta.interrupted
     assert all(mb > 0 for mb in result.received_mb) and len(result.received_mb) == 2  # both tabs were sent the view
     assert sorted(p.name for p in tmp_path.iterdir()) == [Path(recording.path).name]
+    json.dumps(asdict(result))  # the benchmark writes all of it as JSON
 
 
 def test_the_rate_and_memory_summaries():
