@@ -74,8 +74,10 @@ def agent_factory(args: argparse.Namespace, command: str):
     policy, goalgen = args.policy, args.goalgen
     if not policy:
         policy, goalgen = "default", goalgen or "default"
-        print(f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)",
-              file=sys.stderr)  # a notice: stdout may be a JSON report
+        print(  # stderr: stdout is for results (`grmg eval --json` pipes it)
+            f"{command}: no --policy given; using the shipped default checkpoints (grmg/pretrained/default)",
+            file=sys.stderr,
+        )
     settings = GRMGSettings(
         regenerate_every=args.regenerate_every,
         temporal_ensemble=args.ensemble,

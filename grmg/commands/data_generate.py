@@ -25,7 +25,10 @@ demonstrations are retried with the next seed and not written, unless --keep-fai
   --embodiment hand       a floating gripper with no arm doing the same tasks: the stand-in for
                           human videos, so it stores no actions
 
-At the end it prints the episodes and frames written and the frames per second (wall time).
+Episodes already in DIR with the same seed, task, variant, annotation, embodiment and source (from
+an earlier run with the same --seed) are skipped, not written twice: running again with a larger
+--episodes adds only the new ones. At the end it prints the episodes and frames written, the frames
+per second (wall time) and how many were skipped.
 """
 
 
@@ -80,11 +83,14 @@ def _run_generate(config) -> int:
     except ValueError as e:
         raise SystemExit(f"grmg data generate: {e}") from None
     unit = "chain" if config.chains else "episode"
-    bar = tqdm(total=config.episodes, desc=f"generate {config.embodiment} {config.annotation}", unit=unit)
+    desc = f"generate {config.embodiment} {config.annotation}"
+    bar = tqdm(total=config.episodes, desc=desc, unit=unit, disable=args.quiet)
 
     def progress(report) -> None:
         bar.update(report.done - bar.n)
-        bar.set_postfix(episodes=report.episodes, frames=report.frames, failed=report.failures_discarded)
+        bar.set_postfix(
+            episodes=report.episodes, frames=report.frames, failed=report.failures_discarded, skipped=report.skipped
+        )
 
     sigterm_as_interrupt()  # a stopped job discards the episode in progress, as Ctrl+C does
     try:
@@ -101,6 +107,8 @@ def _run_generate(config) -> int:
         f"wrote {report.episodes} episodes, {report.frames} frames to {config.out} in {report.wall_s:.1f} s: "
         f"{report.frames_per_s:.1f} frames/s"
     )
+    if report.skipped:
+        print(f"skipped {report.skipped} episodes already in {config.out} (same --seed)")
     skipped = f"{report.failures_discarded} failed demonstrations, {report.setups_infeasible} infeasible setups"
     print(f"not written: {skipped}")
     return 0
@@ -134,4 +142,5 @@ def register(data_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--image-size", type=int, default=128, metavar="PX", help="camera image size (default 128)")
     p.add_argument("--keep-failures", action="store_true", help="also write failed demonstrations (success=false)")
     p.add_argument("--max-steps", type=int, default=150, metavar="N", help="control steps per task (default 150)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
