@@ -67,13 +67,13 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             )
         ]
     for config in configs:
-        code = _run_generate(config)
+        code = _run_generate(config, args.quiet)
         if code:
             return code
     return 0
 
 
-def _run_generate(config) -> int:
+def _run_generate(config, quiet: bool) -> int:
     from tqdm import tqdm
 
     from grmg.generation import GenerationError, generate
@@ -84,7 +84,7 @@ def _run_generate(config) -> int:
         raise SystemExit(f"grmg data generate: {e}") from None
     unit = "chain" if config.chains else "episode"
     desc = f"generate {config.embodiment} {config.annotation}"
-    bar = tqdm(total=config.episodes, desc=desc, unit=unit, disable=args.quiet)
+    bar = tqdm(total=config.episodes, desc=desc, unit=unit, disable=quiet)
 
     def progress(report) -> None:
         bar.update(report.done - bar.n)
