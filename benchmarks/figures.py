@@ -1,7 +1,7 @@
 """Reading the headline figures out of each benchmark script's JSON result.
 
-One function per script, named after it: it takes the script's JSON (as ``--out`` wrote it) and
-returns the figures the issues asked for, in the order the report lists them. A figure measured
+One function per script of benchmarks/speed/, named after it: it takes the script's JSON (as ``--out``
+wrote it) and returns its headline figures, in the order the report lists them. A figure measured
 against a baseline in the same run (fast vs default rendering, cache vs none, ...) carries the
 baseline's value and the speed-up, both from the JSON: nothing here computes a figure of its own
 beyond that division. A missing key raises KeyError, which run_all reports against the script.

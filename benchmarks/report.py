@@ -1,6 +1,10 @@
-"""What every benchmark script shares: its `--out` and `--quick` options and writing its result
-(a Markdown table printed and saved next to the raw numbers as JSON), so that `run_all.py` can run
-any of them the same way and read their figures back."""
+"""What every benchmark script shares: its `--out` and `--quick` options, writing its result (a
+Markdown table printed and saved next to the raw numbers as JSON), so that `run_all.py` can run any
+of them the same way and read their figures back, and the paths a result may record: never a
+machine's layout, so a committed result reads the same on every clone.
+
+The scripts live in speed/, studies/ and release/ and put this folder on ``sys.path`` to import it.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import json
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results"
+CHECKOUT = Path(__file__).resolve().parents[1]
 
 
 def add_out_option(parser: argparse.ArgumentParser, default: Path | None) -> None:
@@ -30,9 +35,44 @@ def parse_args(parser: argparse.ArgumentParser, quick: dict[str, object] | None 
     return parser.parse_args()
 
 
+def shown(path: str | Path) -> str:
+    """A path as a result records it: a relative path as given; an absolute one relative to the
+    checkout when inside it, as ``~/...`` under the home folder, else by its name alone."""
+    path = Path(path)
+    if not path.is_absolute():
+        return path.as_posix()
+    for base, prefix in ((CHECKOUT, ""), (Path.home(), "~/")):
+        if path.is_relative_to(base):
+            return prefix + path.relative_to(base).as_posix()
+    return path.name
+
+
+def portable(data: object, *folders: str | Path) -> object:
+    """``data`` (JSON-like: dicts, lists, strings) with every string that is one of ``folders``, the
+    checkout or a path inside one rewritten from that folder's ``shown`` name: a run's checkpoints
+    under a work folder outside the checkout become ``<work folder's name>/runs/...``, a file of the
+    checkout its path in the checkout."""
+    if isinstance(data, dict):
+        return {k: portable(v, *folders) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [portable(v, *folders) for v in data]
+    if not isinstance(data, str):
+        return data
+    for folder in [*(Path(f).absolute() for f in folders), CHECKOUT]:
+        base, name = str(folder), shown(folder)
+        if data == base:
+            return name
+        if data.startswith(base + "/"):
+            rest = data[len(base) + 1 :]
+            return rest if name == "." else f"{name}/{rest}"
+    return data
+
+
 def settings(args: argparse.Namespace) -> dict[str, object]:
-    """The options a result was measured with, JSON-ready (paths as strings)."""
-    return {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    """The options a result was measured with, JSON-ready: paths as ``shown`` strings (a checkpoint
+    named like ``default`` stays as it is)."""
+    return {k: shown(v) if isinstance(v, Path) or (isinstance(v, str) and v.startswith("/")) else v
+            for k, v in vars(args).items()}  # fmt: skip
 
 
 def markdown_table(title: str, headers: list[str], rows: list[list[str]]) -> str:
@@ -41,11 +81,12 @@ def markdown_table(title: str, headers: list[str], rows: list[list[str]]) -> str
     return "\n".join(lines) + "\n"
 
 
-def save(out: Path | None, md: str, data: dict) -> None:
-    """Print the table and, unless ``out`` is None, write OUT.md and OUT.json."""
+def save(out: Path | None, md: str, data: dict, folders: tuple[str | Path, ...] = ()) -> None:
+    """Print the table and, unless ``out`` is None, write OUT.md and OUT.json, the JSON's paths inside
+    ``folders`` made ``portable``."""
     print(md)
     if out is None:
         return
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".md").write_text(md)
-    out.with_suffix(".json").write_text(json.dumps(data, indent=1))
+    out.with_suffix(".json").write_text(json.dumps(portable(data, *folders), indent=1))

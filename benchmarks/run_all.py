@@ -1,5 +1,5 @@
-"""Every performance figure the issues asked for, in one table: runs each benchmark script, reads the
-figures back from its JSON and writes benchmarks/results/performance.md.
+"""Every speed and size figure in one table: runs each script of benchmarks/speed/, reads the figures
+back from its JSON and writes benchmarks/results/performance.md.
 
     python benchmarks/run_all.py [--only NAME ...] [--full] [--note TEXT] [--list]
 
@@ -29,6 +29,7 @@ from pathlib import Path
 
 import figures
 from figures import Figure, number
+from report import shown
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -36,13 +37,13 @@ ROOT = HERE.parent
 
 @dataclass(frozen=True)
 class Bench:
-    name: str  # the script is benchmarks/<name>.py and its collector figures.<name>
-    issue: int
+    name: str  # the script is benchmarks/speed/<name>.py and its collector figures.<name>
     quick: bool  # the script has a --quick option
 
     @property
     def script(self) -> str:
-        return f"{self.name}.py"
+        """The script's path under benchmarks/."""
+        return f"speed/{self.name}.py"
 
     @property
     def collect(self) -> Callable[[dict], list[Figure]]:
@@ -50,29 +51,28 @@ class Bench:
 
 
 BENCHES = (
-    Bench("sim_speed", 2, quick=False),
-    Bench("data_generate", 3, quick=True),
-    Bench("dataset_speed", 3, quick=True),
-    Bench("folder_speed", 3, quick=False),
-    Bench("teleop_loop", 4, quick=True),
-    Bench("text_encoder", 5, quick=True),
-    Bench("goalgen_speed", 5, quick=True),
-    Bench("policy_speed", 6, quick=True),
-    Bench("agent_speed", 7, quick=True),
+    Bench("sim_speed", quick=False),
+    Bench("data_generate", quick=True),
+    Bench("dataset_speed", quick=True),
+    Bench("folder_speed", quick=False),
+    Bench("teleop_loop", quick=True),
+    Bench("text_encoder", quick=True),
+    Bench("goalgen_speed", quick=True),
+    Bench("policy_speed", quick=True),
+    Bench("agent_speed", quick=True),
 )
 
-# Figures an issue asks for that no script here measures, and why: (issue, figure, reason, only when
-# --quick). Kept by hand: a figure that nothing measures must be named, never filled in.
+# Figures wanted that no script here measures, and why: (figure, reason, only when --quick). Kept by
+# hand: a figure that nothing measures must be named, never filled in.
 NOT_MEASURED = (
-    ("#5, #6", "goal generator and policy `gpu` configurations on a GPU", "no GPU has been lent to a session", False),
+    ("goal generator and policy `gpu` configurations on a GPU", "every script here runs on the CPU", False),
     (
-        "#5",
         "goal generator `gpu` configuration on this CPU",
         "`--quick` leaves it out (its warm-up, one training step and "
         "a few 128 px goals ran past 5 min and 6.5 GB on the loaded 2 cores); `--full` measures it",
         True,
     ),
-    ("#6", "`grmg train policy --stage video` samples/s", "the video-pretraining stage is not in this checkout", False),
+    ("`grmg train policy --stage video` samples/s", "policy_speed.py times the pretrain stage's step only", False),
 )
 
 # Not speed or size: quality figures with their own results files, listed so that nobody looks here.
@@ -98,10 +98,10 @@ def _tail(log: Path, lines: int = 3) -> str:
     return " | ".join(line.strip() for line in text[-lines:] if line.strip()) or "(no output)"
 
 
-def _shown(path: Path) -> str:
-    """A path as seen from the checkout's root (where every script runs) when it lies inside it."""
+def _argument(path: Path) -> str:
+    """A path to give a script, which runs in the checkout's root: relative to it when inside it."""
     full = path.resolve()
-    return str(full.relative_to(ROOT)) if full.is_relative_to(ROOT) else str(path)
+    return str(full.relative_to(ROOT)) if full.is_relative_to(ROOT) else str(full)
 
 
 def run_bench(bench: Bench, results: Path, quick: bool, timeout_s: float, extra: tuple[str, ...] = ()) -> Outcome:
@@ -111,7 +111,7 @@ def run_bench(bench: Bench, results: Path, quick: bool, timeout_s: float, extra:
     log = results / "logs" / f"{bench.name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").unlink(missing_ok=True)  # a stale result must not pass for this run's
-    options = ["--out", _shown(out), *(["--quick"] if quick and bench.quick else []), *extra]
+    options = ["--out", _argument(out), *(["--quick"] if quick and bench.quick else []), *extra]
     start = time.perf_counter()
     try:
         with log.open("w") as f:
@@ -120,16 +120,16 @@ def run_bench(bench: Bench, results: Path, quick: bool, timeout_s: float, extra:
                 command, stdout=f, stderr=subprocess.STDOUT, env=child_env(), cwd=ROOT, timeout=timeout_s
             )
     except subprocess.TimeoutExpired:
-        error = f"{bench.script} ran past {timeout_s:.0f} s ({_shown(log)})"
+        error = f"{bench.script} ran past {timeout_s:.0f} s ({shown(log)})"
         return Outcome(bench, time.perf_counter() - start, options, error=error)
     seconds = time.perf_counter() - start
     if proc.returncode != 0:
-        error = f"{bench.script} exited with status {proc.returncode}: {_tail(log)} ({_shown(log)})"
+        error = f"{bench.script} exited with status {proc.returncode}: {_tail(log)} ({shown(log)})"
         return Outcome(bench, seconds, options, error=error)
     try:
         return Outcome(bench, seconds, options, bench.collect(json.loads(out.with_suffix(".json").read_text())))
     except (OSError, ValueError, KeyError, TypeError) as e:
-        error = f"{bench.script} wrote no usable {_shown(out.with_suffix('.json'))}: {e!r}"
+        error = f"{bench.script} wrote no usable {shown(out.with_suffix('.json'))}: {e!r}"
         return Outcome(bench, seconds, options, error=error)
 
 
@@ -154,14 +154,13 @@ def _commit() -> str:
 
 
 def table(outcomes: list[Outcome]) -> str:
-    lines = ["| figure | value | unit | issue | script | baseline (same run) | speed-up |", "|---" * 7 + "|"]
+    lines = ["| figure | value | unit | script | baseline (same run) | speed-up |", "|---" * 6 + "|"]
     for o in outcomes:
         for f in o.figures:
             speedup = "" if f.speedup is None else f"{f.speedup:.2f}x"
-            lines.append(f"| {f.name} | {number(f.value)} | {f.unit} | #{o.bench.issue} | {o.bench.script} | "
-                         f"{f.baseline} | {speedup} |")  # fmt: skip
+            lines.append(f"| {f.name} | {number(f.value)} | {f.unit} | {o.bench.script} | {f.baseline} | {speedup} |")
         if o.error:
-            lines.append(f"| **not measured: {o.bench.script} failed** | | | #{o.bench.issue} | {o.bench.script} | | |")
+            lines.append(f"| **not measured: {o.bench.script} failed** | | | {o.bench.script} | | |")
     return "\n".join(lines)
 
 
@@ -184,7 +183,7 @@ def report(
         lines += ["", f"Note: {note}"]
     lines += [
         "",
-        f"Each script's own table, raw JSON and log: `{_shown(results)}/`. Speed-up: how many times faster than the "
+        f"Each script's own table, raw JSON and log: `{shown(results)}/`. Speed-up: how many times faster than the "
         "baseline measured in the same run (below 1: slower).",
         "",
         table(outcomes),
@@ -193,9 +192,9 @@ def report(
     if failed:
         lines += ["", "## Failed", ""] + [f"- {o.error}" for o in failed]
     lines += ["", "## Asked for, not measured", ""]
-    lines += [f"- {issue} {what}: {why}." for issue, what, why, only_quick in NOT_MEASURED if quick or not only_quick]
+    lines += [f"- {what}: {why}." for what, why, only_quick in NOT_MEASURED if quick or not only_quick]
     lines += ["", "## Runs", "", "| script | seconds | options |", "|---|---|---|"]
-    lines += [f"| {o.bench.script} | {o.seconds:.0f} | `{' '.join(o.options)}` |" for o in outcomes]
+    lines += [f"| {o.bench.script} | {o.seconds:.0f} | `{' '.join(map(shown, o.options))}` |" for o in outcomes]
     lines += ["", "Quality figures (not speed or size) are in " + ", ".join(f"`results/{q}`" for q in QUALITY) + "."]
     return "\n".join(lines) + "\n"
 
@@ -213,7 +212,7 @@ def select(only: list[str] | None) -> list[Bench]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these scripts (see --list)")
-    parser.add_argument("--list", action="store_true", help="list the scripts, their issues, which have --quick")
+    parser.add_argument("--list", action="store_true", help="list the scripts and which have --quick")
     parser.add_argument("--full", action="store_true", help="run every script at its own defaults (no --quick)")
     parser.add_argument("--note", default="", help="a line for the report's header (e.g. what else loads the machine)")
     parser.add_argument("--results", type=Path, default=HERE / "results" / "run_all", help="per-script outputs")
@@ -227,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.list:
         for b in BENCHES:
-            print(f"{b.name:14s} issue #{b.issue}  {'--quick' if b.quick else 'no --quick'}  benchmarks/{b.script}")
+            print(f"{b.name:14s} {'--quick' if b.quick else 'no --quick'}  benchmarks/{b.script}")
         return 0
     benches = select(args.only)
     load = os.getloadavg()

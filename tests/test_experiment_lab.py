@@ -1,4 +1,4 @@
-"""The experiments' shared report code (benchmarks/experiments/lab.py) on real chain reports: a few
+"""The experiments' shared report code (benchmarks/studies/experiments/lab.py) on real chain reports: a few
 short scripted-expert and random chains, no training."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "experiments"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "experiments"))
 import lab
 import tables
 

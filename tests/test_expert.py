@@ -18,7 +18,7 @@ from grmg.sim.world import drawer_state
 @pytest.mark.parametrize("name", list(TASKS))
 def test_expert_solves_task_from_random_resets(env_cache, name):
     """Three seeds on each of two variants (A for training, D held out); the full table over
-    every variant with many seeds is benchmarks/expert_success.py."""
+    every variant with many seeds is benchmarks/studies/expert_success.py."""
     attempts = successes = 0
     for variant in ("A", "D"):
         env = env_cache(variant)

@@ -76,7 +76,7 @@ def test_random_actions_keep_the_hand_finite_and_within_its_tilt_limits(env_cach
     ],
 )
 def test_expert_succeeds_with_the_hand(env_cache, name, variant):
-    """A sample; benchmarks/expert_success.py --embodiment hand measures every task and variant."""
+    """A sample; benchmarks/studies/expert_success.py --embodiment hand measures every task and variant."""
     env = env_cache(variant, embodiment="hand")
     results = []
     for seed in range(200, 210):

@@ -26,7 +26,7 @@ def quick_run(tmp_path_factory) -> tuple[Path, int]:
 
 
 def rows(md: str) -> dict[str, list[str]]:
-    """The report's table as {figure: [value, unit, issue, script, baseline, speed-up]}."""
+    """The report's table as {figure: [value, unit, script, baseline, speed-up]}."""
     block = md.split("| figure |", 1)[1].split("\n\n", 1)[0].splitlines()[2:]  # the rows under the header
     cells = [[c.strip() for c in line.strip("|").split("|")] for line in block]
     return {c[0]: c[1:] for c in cells}
@@ -43,13 +43,13 @@ def test_the_table_holds_the_figures_of_the_json_the_script_wrote(quick_run):
     expected = figures.text_encoder(data)
     assert len(table) == len(expected) == 4
     for f in expected:
-        value, unit, issue, script, _, speedup = table[f.name]
-        assert (value, unit, issue, script) == (figures.number(f.value), f.unit, "#5", "text_encoder.py")
+        value, unit, script, _, speedup = table[f.name]
+        assert (value, unit, script) == (figures.number(f.value), f.unit, "speed/text_encoder.py")
         assert (speedup != "") == (f.speedup is not None)
     batch32 = next(r for r in data["rows"] if r["batch"] == 32)
     cached = table["MiniLM, batch 32, 1 thread(s), from the prompt cache"]
     assert cached[0] == figures.number(batch32["cached_ms"])
-    assert cached[5] == f"{batch32['uncached_ms'] / batch32['cached_ms']:.2f}x"  # ms: faster when smaller
+    assert cached[4] == f"{batch32['uncached_ms'] / batch32['cached_ms']:.2f}x"  # ms: faster when smaller
     assert table["MiniLM first call (import, load, encode one)"][0] == figures.number(data["first_call_ms"])
 
 
@@ -58,11 +58,12 @@ def test_the_header_names_the_machine_and_the_gaps(quick_run):
     assert "torch threads 1 (OMP_NUM_THREADS=1)" in md
     assert re.search(r"load average (\d+\.\d\d/){2}\d+\.\d\d at the start and (\d+\.\d\d/){2}\d+\.\d\d at the end", md)
     assert "Note: a test run" in md
-    assert f"raw JSON and log: `{quick_run[0]}/`" in md
+    assert f"raw JSON and log: `{run_all.shown(quick_run[0])}/`" in md
+    assert str(quick_run[0]) not in md  # the results folder is outside the checkout: no machine path
     assert f"Machine: {__import__('os').cpu_count()} cores" in md
-    for issue, what, _, _ in run_all.NOT_MEASURED:
-        assert f"{issue} {what}" in md
-    assert "| text_encoder.py |" in md.split("## Runs")[1]
+    for what, why, _ in run_all.NOT_MEASURED:
+        assert f"- {what}: {why}." in md
+    assert "| speed/text_encoder.py |" in md.split("## Runs")[1]
     assert "## Failed" not in md
 
 
@@ -73,14 +74,14 @@ def test_a_failing_script_is_named_and_the_others_still_reported(quick_run, tmp_
     stale.write_text((results / "text_encoder.json").read_text())  # a result from an earlier run
     failed = run_all.run_bench(bench, tmp_path, quick=True, timeout_s=120, extra=("--threads", "zero"))
     assert failed.figures == [] and not stale.exists()
-    assert failed.error.startswith("text_encoder.py exited with status 2") and "invalid int value" in failed.error
+    assert failed.error.startswith("speed/text_encoder.py exited with status 2") and "invalid int value" in failed.error
     good = run_all.Outcome(
         bench, 1.0, [], figures.text_encoder(json.loads((results / "text_encoder.json").read_text()))
     )
     md = run_all.report([good, failed], run_all.machine((0.0, 0.0, 0.0)), True, "", 1.0, tmp_path)
     table = rows(md)
-    assert "**not measured: text_encoder.py failed**" in table
-    assert sum(1 for cells in table.values() if cells[3] == "text_encoder.py") == 4 + 1
+    assert "**not measured: speed/text_encoder.py failed**" in table
+    assert sum(1 for cells in table.values() if cells[2] == "speed/text_encoder.py") == 4 + 1
     assert f"## Failed\n\n- {failed.error}" in md
 
 

@@ -6,7 +6,7 @@ Two frame stores answer the same question ("frames i, j, k of camera c at size S
   but a policy window of 10 steps needs ~40 JPEG decodes per sample.
 - ``CachedFrames`` reads a decoded ``uint8`` array, memory-mapped from a ``.npy`` file written once
   per episode, camera and size by ``FrameCache``: a request is a slice copy. This is what training
-  uses, so the GPU never waits on JPEG decoding; the benchmark ``benchmarks/dataset_speed.py``
+  uses, so the GPU never waits on JPEG decoding; the benchmark ``benchmarks/speed/dataset_speed.py``
   measures both.
 
 The cache key is the episode id, its creation time, its length and the image size: relabelling

@@ -3,7 +3,7 @@
 It trains in milliseconds per step on a CPU, so the tests (resume equivalence, DDP) and anyone
 checking a multi-process setup can run the full loop quickly:
 
-    torchrun --nproc_per_node 2 -m grmg.train.launch grmg.train.toy:ToyRegression --out /tmp/toy --steps 200
+    torchrun --nproc_per_node 2 -m grmg.train.launch grmg.train.toy:ToyRegression --out runs/toy --steps 200
 
 Its dataset draws input noise inside `__getitem__` and its model uses dropout, so both kinds of
 randomness the trainer must reproduce on resume are exercised.

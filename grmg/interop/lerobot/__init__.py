@@ -3,7 +3,7 @@
 ``export_lerobot`` writes the episodes with actions of a recordings folder as a LeRobot dataset
 (parquet rows, one H.264 stream per camera, metadata and statistics); ``import_lerobot`` turns a
 LeRobot dataset's episodes into MCAP episodes. Only grmg.episodes, pyarrow and PyAV are used: no
-torch and no LeRobot, which reads the result with its own code (``benchmarks/lerobot_check.py``).
+torch and no LeRobot, which reads the result with its own code (``benchmarks/studies/lerobot_check.py``).
 
 The names below load on first use (PEP 562, as ``grmg.train`` does), so the command line can read
 the layout's constants for its help without importing pyarrow and PyAV.

@@ -1,7 +1,7 @@
 """The paper's Table II on our benchmark: goal images generated with and without the progress
 sentence in the prompt, scored by MSE, PSNR and SSIM against the true frame N steps ahead.
 
-    MUJOCO_GL=egl python benchmarks/experiments/goal_images.py --scale tiny [--seeds N] [--work DIR]
+    MUJOCO_GL=egl python benchmarks/studies/experiments/goal_images.py --scale tiny [--seeds N] [--work DIR]
 
 Per seed: expert demonstrations of A-C and of the held-out variant D (`grmg data generate`), two goal
 generators on the A-C data (`grmg train goalgen`, with and without `--no-progress`; the same runs the

@@ -2,7 +2,7 @@
 episodes, frame cache, MiniLM text, the shared Trainer's step with clipping and EMA) and
 milliseconds per `Policy.act` call with a full history (T = h) and at a subtask's start (T = 1).
 
-    MUJOCO_GL=egl python benchmarks/policy_speed.py [--configs tiny,cpu,gpu] [--threads 2] [--out STEM] [--quick]
+    MUJOCO_GL=egl python benchmarks/speed/policy_speed.py [--configs tiny,cpu,gpu] [--threads 2] [--out STEM] [--quick]
 
 Training samples/s is the Trainer's own figure (log.jsonl, checkpoint time excluded) over the second
 half of the run, so the first steps' warm-up does not count. The gpu configuration runs here with a
@@ -14,11 +14,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
 import torch

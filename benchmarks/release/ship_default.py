@@ -1,6 +1,6 @@
 """Export the default checkpoints shipped in grmg/pretrained/default, evaluate them, write the model card.
 
-    MUJOCO_GL=egl python benchmarks/ship_default.py --policy RUN --goalgen RUN --data DATA \
+    MUJOCO_GL=egl python benchmarks/release/ship_default.py --policy RUN --goalgen RUN --data DATA \
         [--chains 20] [--variants D,A] [--data-command "..."] [--out grmg/pretrained/default]
 
 Both runs' newest checkpoints are exported inference-only as float16 safetensors (no training state),
@@ -8,7 +8,8 @@ then the *exported* files are what is evaluated, through the same CLI a user run
 --goal-images` on DATA's held-out episodes, and `grmg eval --agent grmg --policy default` chains on
 each variant next to the scripted expert (ceiling) and the random agent (floor) on the same chains.
 MODEL_CARD.md and eval.json record the training commands (from the runs' saved configs), the data
-command, every evaluation setting, the scores and the wall times.
+command, every evaluation setting, the scores and the wall times. Paths are recorded without a
+machine's layout: inside the checkout relative to it, the runs and the data folder by their names.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+
+from report import portable
 
 from grmg.checkpoint import export_checkpoint, load_checkpoint, resolve_checkpoint
 from grmg.pretrained import ROOT
@@ -137,9 +141,13 @@ def main() -> int:
         return 0
     if not (args.policy and args.goalgen and args.data):
         ap.error("--policy, --goalgen and --data are required (unless --card-only)")
+    folders = (args.policy, args.goalgen, args.data, out)  # where the recorded paths may point
     training = {"policy": training_command(args.policy, "policy"), "goalgen": training_command(args.goalgen, "goalgen")}
     for kind in ("policy", "goalgen"):
-        export_checkpoint(getattr(args, kind), out / kind, command=getattr(args, f"{kind}_command"))
+        run = getattr(args, kind)
+        # "from" overrides the absolute path export_checkpoint would record with a portable one
+        source = portable(str(resolve_checkpoint(run)), *folders)
+        export_checkpoint(run, out / kind, command=getattr(args, f"{kind}_command"), **{"from": source})
     goal, goal_wall = grmg(
         "eval",
         "--goal-images",
@@ -174,6 +182,7 @@ def main() -> int:
         "agent_settings": agent_settings,
         "reading": args.reading,
     }
+    card = portable(card, *folders)
     (out / "eval.json").write_text(json.dumps(card, indent=1))
     (out / "MODEL_CARD.md").write_text(markdown(card))
     print(markdown(card))

@@ -3,10 +3,10 @@ pretrain budget on scripted-expert demonstrations (one controller, near-determin
 sees) and on `play` episodes (several tasks chained in a random order: from one observation the next
 actions depend on which task comes next, which the unlabelled window does not say).
 
-    MUJOCO_GL=egl python benchmarks/policy_kl_play.py [--steps 400] [--work DIR]
+    MUJOCO_GL=egl python benchmarks/studies/policy_kl_play.py [--steps 400] [--work DIR]
 
 Both folders come from `python -m grmg.cli data generate` with about the same number of frames; the
-model and loop are benchmarks/policy_video_pretrain.py's SMALL configuration and `train`. The reading
+model and loop are benchmarks/studies/policy_video_pretrain.py's SMALL configuration and `train`. The reading
 is in grmg/policy/cvae.py's docstring: at KL weight 1 a bit in z must buy more than 0.69 of arm loss;
 a run at a small KL weight shows whether the latent carries information once it is cheap.
 """
@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+
 import torch
 from policy_video_pretrain import SMALL, generate, train
-from report import markdown_table, save
+from report import RESULTS, markdown_table, save, shown
 
 from grmg.episodes import read_episode
 
@@ -54,11 +57,11 @@ def main() -> None:
             rows.append([name, f"{w_kl:g}", str(frames), f"{run['wall_s']:.0f}", f"{last['kl']:.2e}",
                          f"{last['arm']:.4f}", f"{last['gripper']:.3f}"])  # fmt: skip
             print(json.dumps(runs[key]), flush=True)
-    settings = {"model": SMALL.to_json(), **vars(args), "work": str(args.work)}
+    settings = {"model": SMALL.to_json(), **vars(args), "work": shown(args.work)}
     settings["total_wall_s"] = time.perf_counter() - wall
     headers = ["data", "w_kl", "frames", "train s", "KL (last log interval)", "arm", "gripper"]
-    md = markdown_table("Policy cVAE: KL on expert vs play data (benchmarks/policy_kl_play.py)", headers, rows)
-    save("policy_kl_play", md, {"settings": settings, "runs": runs})
+    md = markdown_table("Policy cVAE: KL on expert vs play data (benchmarks/studies/policy_kl_play.py)", headers, rows)
+    save(RESULTS / "policy_kl_play", md, {"settings": settings, "runs": runs}, folders=(args.work,))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import statistics
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # benchmarks/: the shared report.py
 from report import markdown_table
 
 CEILING, FLOOR = "scripted expert (ceiling)", "random agent (floor)"

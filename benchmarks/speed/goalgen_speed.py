@@ -1,6 +1,6 @@
 """Goal generator speed on this machine: training samples/s and milliseconds per generated goal image.
 
-    python benchmarks/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N] [--out STEM] [--quick]
+    python benchmarks/speed/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N] [--out STEM] [--quick]
 
 Training is timed on random tensors of the configuration's resolution with real prompt embeddings
 (a full AdamW step: forward, backward, clipping, update), after one warm-up step. Generation is
@@ -12,7 +12,11 @@ says otherwise.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
 import torch

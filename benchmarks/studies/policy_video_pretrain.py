@@ -5,7 +5,7 @@ budget, two initialisations:
 - scratch: `--stage finetune` from random weights;
 - video:   `--stage video` on every episode of the folder, then `--stage finetune --init` from it.
 
-    MUJOCO_GL=egl python benchmarks/policy_video_pretrain.py [--seeds 0,1] [--work DIR]
+    MUJOCO_GL=egl python benchmarks/studies/policy_video_pretrain.py [--seeds 0,1] [--work DIR]
 
 Data comes from `python -m grmg.cli data generate` (scripted expert; 32 px). The measure is the
 held-out action loss (SmoothL1 of the scaled arm actions, BCE of the gripper; z = 0, EMA weights) on
@@ -27,9 +27,10 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import torch
-from report import markdown_table, save
+from report import RESULTS, markdown_table, save
 
 from grmg.checkpoint import load_checkpoint
 from grmg.datasets import PolicyDataset, Selection, default_cache_dir
@@ -190,9 +191,9 @@ def main() -> None:
     ]
     headers = ["init", "seed", "train s", "held-out arm", "held-out gripper", "train arm", "held-out future static",
                "held-out progress", "final KL"]  # fmt: skip
-    md = markdown_table("Policy: video pretraining with scarce action data (benchmarks/policy_video_pretrain.py)",
-                        headers, rows)  # fmt: skip
-    save("policy_video_pretrain", md, {"settings": settings, "runs": runs})
+    title = "Policy: video pretraining with scarce action data (benchmarks/studies/policy_video_pretrain.py)"
+    md = markdown_table(title, headers, rows)
+    save(RESULTS / "policy_video_pretrain", md, {"settings": settings, "runs": runs}, folders=(args.work,))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Frames per second that `grmg data generate` writes, for the arm and the hand, and where the time goes.
 
-    python benchmarks/data_generate.py [--episodes 20] [--image-size 128] [--embodiments arm,hand]
+    python benchmarks/speed/data_generate.py [--episodes 20] [--image-size 128] [--embodiments arm,hand]
         [--out STEM] [--quick]
 
 Each embodiment writes ``--episodes`` expert episodes (one per task, cycling over variants A-C)
@@ -12,8 +12,11 @@ tasks, plus building one scene per variant. Prints a table and writes it to benc
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 from report import RESULTS, add_out_option, parse_args, save
 

@@ -1,6 +1,6 @@
 """Scripted-expert success per task and scene variant, from random resets.
 
-    python benchmarks/expert_success.py --seeds 25 [--variants A,B,C,D] [--tasks ...] [--embodiment hand]
+    python benchmarks/studies/expert_success.py --seeds 25 [--variants A,B,C,D] [--tasks ...] [--embodiment hand]
 
 Prints a table (and writes it as Markdown and JSON under benchmarks/results/) of successes over
 attempts. Seeds whose setup tasks fail are counted separately: they say nothing about the task.
@@ -12,17 +12,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+
+from report import RESULTS
 from tqdm import tqdm
 
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.tasks import TASKS
 from grmg.sim.variants import VARIANTS
-
-RESULTS = Path(__file__).parent / "results"
 
 
 def main() -> None:

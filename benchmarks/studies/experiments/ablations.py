@@ -1,6 +1,6 @@
 """The paper's Table I (top) on our benchmark, ABC->D: GR-MG against its three ablations.
 
-    MUJOCO_GL=egl python benchmarks/experiments/ablations.py --scale tiny [--seeds N] [--work DIR]
+    MUJOCO_GL=egl python benchmarks/studies/experiments/ablations.py --scale tiny [--seeds N] [--work DIR]
 
 Per seed: expert demonstrations of variants A-C (`grmg data generate`), one goal generator with the
 progress sentence and one without (`grmg train goalgen [--no-progress]`), three policies trained on

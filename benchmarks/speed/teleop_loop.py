@@ -1,7 +1,7 @@
 """Workbench teleop speed: the control loop's rate and cost, the 3D view's update rate, and the
 gizmo-to-arm latency, without and with a browser (headless Chromium) connected to the server.
 
-    MUJOCO_GL=egl python benchmarks/teleop_loop.py [--trials 20] [--no-browser] [--out STEM] [--quick]
+    MUJOCO_GL=egl python benchmarks/speed/teleop_loop.py [--trials 20] [--no-browser] [--out STEM] [--quick]
 
 What is measured, in the real workbench (viser server, MuJoCo, mink; nothing stubbed):
 - *step cost*: one control step as the loop runs it -- IK, 50 physics substeps, both camera renders,
@@ -29,7 +29,8 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the scripted tab and headless Chromium
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))  # the scripted tab and headless Chromium
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import cv2
 import numpy as np

@@ -1,7 +1,7 @@
 """The paper's Table I (bottom) on our benchmark: GR-MG with 10% of the fully-annotated data, with
 and without pretraining the policy on unlabelled (`no_text`) play data.
 
-    MUJOCO_GL=egl python benchmarks/experiments/scarcity.py --scale tiny [--seeds N] [--work DIR]
+    MUJOCO_GL=egl python benchmarks/studies/experiments/scarcity.py --scale tiny [--seeds N] [--work DIR]
 
 Per seed: expert demonstrations of A-C and unlabelled play episodes (`grmg data generate`, `--play`);
 one goal generator trained on the same 10% of the demonstrations the policies see (the first 10% of

@@ -2,10 +2,10 @@
 the oracle goal image (the final frame of the scripted expert's demonstration from that state) or
 driven by the GR-MG agent, which generates its goals with the goal generator as it goes.
 
-    MUJOCO_GL=egl python benchmarks/goal_source.py --policy CKPT --goalgen CKPT [--variant A]
+    MUJOCO_GL=egl python benchmarks/studies/goal_source.py --policy CKPT --goalgen CKPT [--variant A]
         [--tasks open_drawer,...] [--seeds 5] [--max-steps 80] [--out benchmarks/results/goal_source]
 
-Resets and restored states come from benchmarks/policy_learning.py's `evaluate_agents`; seeds start
+Resets and restored states come from benchmarks/studies/policy_learning.py's `evaluate_agents`; seeds start
 at 10000 (never used for training data). One torch thread.
 """
 
@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import torch
 from policy_learning import DEFAULT_TASKS, PolicyAgent, evaluate_agents

@@ -1,19 +1,19 @@
 """LeRobot's ACT as a peer on our benchmark: trained by LeRobot's own ``lerobot-train`` on our exported
 demonstrations, evaluated in our harness through an agent that feeds it our observations.
 
-    python benchmarks/lerobot_act.py --data RECORDINGS [--tasks A,B] [--variants A,B,C]
+    python benchmarks/studies/lerobot_act.py --data RECORDINGS [--tasks A,B] [--variants A,B,C]
         [--budget-min 48] [--steps 100000] [--batch-size 8] [--chunk 20] [--n-action-steps 10]
         [--lerobot-arg=--policy.dim_model=256 ...] [--variant D] [--chains 20] [--work DIR]
         [--venv ~/.cache/grmg-lerobot-venv] [--out STEM]
 
 1. ``grmg data export --format lerobot`` of the ``full`` episodes of RECORDINGS (the selection given).
-2. ``lerobot-train --policy.type=act`` in the side environment of benchmarks/lerobot_check.py (built
+2. ``lerobot-train --policy.type=act`` in the side environment of benchmarks/studies/lerobot_check.py (built
    there), on the CPU, **from scratch**: ``--policy.pretrained_backbone_weights=null`` (no downloaded
    ResNet weights), the export's own image statistics (``--dataset.use_imagenet_stats=false``). It
    runs until ``--steps`` or the wall-clock ``--budget-min``, whichever comes first (stopped at the
    budget, the last checkpoint saved counts; ``--save-every`` steps apart).
 3. ``LeRobotAgent`` (below) drives our simulator: each step it sends both camera images, the 15-D
-   state and the instruction to ``benchmarks/lerobot_venv/act_server.py`` running the checkpoint with
+   state and the instruction to ``benchmarks/studies/lerobot_venv/act_server.py`` running the checkpoint with
    LeRobot's pre/post-processors, and executes the 7-D action it answers. Chains of our harness
    (``grmg.evaluation.chains.evaluate``) on ``--variant``.
 
@@ -36,9 +36,11 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+
 import numpy as np
-from lerobot_check import DEFAULT_VENV, ensure_venv, shown, venv_python
-from report import add_out_option, save
+from lerobot_check import DEFAULT_VENV, ensure_venv, venv_python
+from report import add_out_option, save, shown
 
 from grmg.evaluation.chains import evaluate
 from grmg.interop.lerobot import ExportConfig, export_lerobot

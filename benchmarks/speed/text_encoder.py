@@ -3,7 +3,7 @@ before every repetition) against the same batch served from the per-process cach
 one-off model load. Prompts are the benchmark's instructions with the goal generator's progress
 sentence, as training sees them.
 
-    python benchmarks/text_encoder.py [--device cpu] [--repeats 5] [--threads 1 2] [--out STEM] [--quick]
+    python benchmarks/speed/text_encoder.py [--device cpu] [--repeats 5] [--threads 1 2] [--out STEM] [--quick]
 
 Run once per torch thread count: on a shared, loaded 2-core machine two intra-op threads can be far
 slower than one (each waits for a busy core), so the figure depends on what else is running.
@@ -13,7 +13,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import torch
 from report import add_out_option, markdown_table, parse_args, save, settings

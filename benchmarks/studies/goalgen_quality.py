@@ -1,6 +1,6 @@
 """Goal image quality of trained goal generators on the same held-out frames, against copying the frame.
 
-    MUJOCO_GL=egl python benchmarks/goalgen_quality.py --data DATA --runs NAME=RUN [NAME=RUN ...] \
+    MUJOCO_GL=egl python benchmarks/studies/goalgen_quality.py --data DATA --runs NAME=RUN [NAME=RUN ...] \
         [--samples 96] [--sweep-samples 24] [--out benchmarks/results/goalgen_cpu_quality]
 
 Every run is scored with `grmg.evaluation.goal_eval` (the code behind `grmg eval --goal-images`) on the
@@ -17,15 +17,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
 import torch
-from report import RESULTS, add_out_option, markdown_table, save
+from report import RESULTS, add_out_option, markdown_table, save, shown
 
 from grmg.checkpoint import load_checkpoint
 from grmg.evaluation.goal_eval import CopyCurrentFrame, GoalEvalSettings, evaluate_goal_images
@@ -61,7 +63,7 @@ def main() -> int:
     torch.set_num_threads(1)
 
     settings = GoalEvalSettings(samples=args.samples)
-    rows, results = [], {"data": args.data, "samples": args.samples, "runs": {}}
+    rows, results = [], {"data": shown(args.data), "samples": args.samples, "runs": {}}
     copy_scored = None
     for spec in args.runs:
         name, _, path = spec.partition("=")
@@ -80,7 +82,7 @@ def main() -> int:
             s = evaluate_goal_images(g, args.data, replace(settings, samples=args.sweep_samples), progress=False)
             sweep.append({"text_guidance": text, "image_guidance": image, **s.to_json()})
         info = run_info(run)
-        results["runs"][name] = {"run": str(run), **info, "scores": scores.to_json(), "eval_s": round(wall, 1),
+        results["runs"][name] = {"run": shown(run), **info, "scores": scores.to_json(), "eval_s": round(wall, 1),
                                  "guidance_sweep": sweep}  # fmt: skip
         rows.append([name, f"{info['target']} / {info['prediction']}", str(info["step"]), f"{info['loss_last']:.4f}",
                      f"{scores.mse:.0f}", f"{scores.psnr:.2f}", f"{scores.ssim:.3f}"])  # fmt: skip
@@ -89,7 +91,8 @@ def main() -> int:
     copy = copy_scored
     rows.append(["copy of the current frame", "-", "-", "-", f"{copy.mse:.0f}", f"{copy.psnr:.2f}", f"{copy.ssim:.3f}"])
     header = ["goals", "diffused / predicted", "steps", "last loss", "MSE (0-255)", "PSNR dB", "SSIM"]
-    note = f"{args.samples} frames of held-out episodes of `{args.data}`; 10 DDIM steps, guidance text 7.5 / image 2.5."
+    note = f"{args.samples} frames of held-out episodes of `{results['data']}`; 10 DDIM steps, "
+    note += "guidance text 7.5 / image 2.5."
     md = [markdown_table("Goal generator quality on held-out frames", header, rows), note]
     for name, r in results["runs"].items():
         if r["guidance_sweep"]:

@@ -1,6 +1,6 @@
 """Samples per second of the two training datasets, decoding JPEGs on access vs the frame cache.
 
-    python benchmarks/dataset_speed.py [--data DIR] [--episodes 20] [--image-size 64] [--samples 400]
+    python benchmarks/speed/dataset_speed.py [--data DIR] [--episodes 20] [--image-size 64] [--samples 400]
         [--out STEM] [--quick]
 
 Without ``--data`` it first writes ``--episodes`` expert episodes (128 px, variants A-C) into a
@@ -13,9 +13,12 @@ like with like. Writes benchmarks/results/dataset_speed.{md,json} unless --out s
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
 from report import RESULTS, add_out_option, markdown_table, parse_args, save, settings

@@ -1,6 +1,6 @@
 """Runs INSIDE the LeRobot side environment: a small dataset written by LeRobot itself
 (``LeRobotDataset.create`` / ``add_frame`` / ``save_episode`` with its defaults, so AV1 video from
-libsvtav1), for benchmarks/lerobot_check.py to import with ``grmg data import``.
+libsvtav1), for benchmarks/studies/lerobot_check.py to import with ``grmg data import``.
 
     python write_dataset.py --root OUT --truth TRUTH_DIR [--episodes 3] [--frames 24]
 

@@ -1,4 +1,4 @@
-"""Runs INSIDE the LeRobot side environment (benchmarks/lerobot_check.py starts it): LeRobot's own
+"""Runs INSIDE the LeRobot side environment (benchmarks/studies/lerobot_check.py starts it): LeRobot's own
 ``LeRobotDataset`` opens our export and every frame of the first episodes is read and compared with
 the frames, actions and states our episode files hold.
 

@@ -1,5 +1,5 @@
 """Runs INSIDE the LeRobot side environment: a LeRobot policy checkpoint answering our harness's
-observations over stdin/stdout (benchmarks/lerobot_act.py's ``LeRobotAgent`` starts it).
+observations over stdin/stdout (benchmarks/studies/lerobot_act.py's ``LeRobotAgent`` starts it).
 
     python act_server.py CHECKPOINT   # CHECKPOINT: a lerobot-train .../pretrained_model folder
 

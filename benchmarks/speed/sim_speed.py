@@ -3,16 +3,19 @@ camera frames per second at 64, 128 and 224 px with the fast render settings (of
 sized to the camera, no shadows) against MuJoCo's defaults (640x480 buffer, 4096 shadow map),
 measured in the same run.
 
-    MUJOCO_GL=egl python benchmarks/sim_speed.py [--steps 400] [--frames 60] [--out STEM]
+    MUJOCO_GL=egl python benchmarks/speed/sim_speed.py [--steps 400] [--frames 60] [--out STEM]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import mujoco
 import numpy as np

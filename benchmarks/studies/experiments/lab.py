@@ -25,8 +25,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))  # this checkout's grmg, not another install's
+sys.path.insert(0, str(ROOT / "benchmarks"))  # the shared report.py
+from report import portable  # noqa: E402
 from tables import (  # noqa: E402  (this folder's table module)
     CEILING,
     FLOOR,
@@ -39,7 +41,7 @@ from tables import (  # noqa: E402  (this folder's table module)
     markdown_table,
 )
 
-RESULTS = Path(__file__).resolve().parent.parent / "results" / "experiments"
+RESULTS = Path(__file__).resolve().parents[2] / "results" / "experiments"
 UNSEEN = Path(__file__).resolve().parent / "unseen_instructions.json"
 
 
@@ -331,4 +333,5 @@ class Lab:
         (RESULTS / f"{self.name}.md").write_text(text)
         walls = {"invocation": round(wall, 1), "new_steps": round(fresh, 1), "all_steps": round(recorded, 1)}
         payload = {"experiment": self.name, "settings": self.settings(), **data, "steps": self.steps, "wall_s": walls}
-        (RESULTS / f"{self.name}.json").write_text(json.dumps(payload, indent=1))
+        # every path lies in the work folder: recorded from its name, not from this machine's layout
+        (RESULTS / f"{self.name}.json").write_text(json.dumps(portable(payload, self.work), indent=1))

@@ -4,18 +4,20 @@ a relabel (byte-preserving rewrite + check) and a video import take on a folder 
 Episodes are real simulator frames (128 px, both cameras, 10 Hz) recorded through EpisodeWriter;
 the frames are rendered once and reused so that the benchmark measures the folder, not MuJoCo.
 
-    MUJOCO_GL=egl python benchmarks/folder_speed.py [--episodes 20] [--frames 200] [--out STEM]
+    MUJOCO_GL=egl python benchmarks/speed/folder_speed.py [--episodes 20] [--frames 200] [--out STEM]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import cv2
 import numpy as np

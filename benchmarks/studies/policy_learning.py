@@ -1,7 +1,7 @@
 """Does the `cpu` policy learn something that acts? Train it on scripted demonstrations through
 `grmg train policy`, then run it closed-loop in the simulator from fresh resets.
 
-    MUJOCO_GL=egl python benchmarks/policy_learning.py [--steps 800] [--episodes-per-task 10] [--out DIR]
+    MUJOCO_GL=egl python benchmarks/studies/policy_learning.py [--steps 800] [--episodes-per-task 10] [--out DIR]
 
 The goal image is an *oracle*: the final frame of the scripted expert's demonstration from the same
 reset (restored with the simulator's exact state save/restore), not a generated one. That isolates

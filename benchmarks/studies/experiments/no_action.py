@@ -3,7 +3,7 @@ goal generator trained with and without hand-embodiment `no_action` episodes (a 
 doing the same tasks, our stand-in for human videos), scored on the held-out variant D and on
 unseen instructions.
 
-    MUJOCO_GL=egl python benchmarks/experiments/no_action.py --scale tiny [--seeds N] [--work DIR]
+    MUJOCO_GL=egl python benchmarks/studies/experiments/no_action.py --scale tiny [--seeds N] [--work DIR]
 
 Per seed: expert demonstrations of A-C, hand episodes of A-C and expert demonstrations of D
 (`grmg data generate`, `--embodiment hand`); two goal generators (`grmg train goalgen`), one on the

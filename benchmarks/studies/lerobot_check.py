@@ -1,6 +1,6 @@
 """Our LeRobot export checked by LeRobot's own code, in a side environment (runs outside CI).
 
-    python benchmarks/lerobot_check.py [--venv ~/.cache/grmg-lerobot-venv] [--lerobot 0.4.4]
+    python benchmarks/studies/lerobot_check.py [--venv ~/.cache/grmg-lerobot-venv] [--lerobot 0.4.4]
         [--episodes 20] [--image-size 128] [--check-episodes N] [--work DIR] [--out STEM]
 
 1. The side environment: a venv at ``--venv`` with ``pip install lerobot==VERSION`` (reused when it
@@ -11,14 +11,14 @@
 2. Expert episodes generated here (``--episodes`` full demonstrations, one per task, on A-C,
    plus one without text and one hand episode without actions, which the export leaves out),
    exported with ``grmg data export --format lerobot``.
-3. In the side environment, ``benchmarks/lerobot_venv/read_export.py`` opens the export with
+3. In the side environment, ``benchmarks/studies/lerobot_venv/read_export.py`` opens the export with
    ``LeRobotDataset(repo_id, root=...)`` under both video backends (torchcodec and PyAV), reads every
    frame of the first ``--check-episodes`` episodes (default all) and compares it with our episode
    files (shapes, task strings, exact actions and states, PSNR of each camera frame, whether it is
    its own recorded frame rather than a neighbour), then draws ACT-style action chunks through a
    DataLoader.
 4. The export imported back (``grmg data import``): episode and frame counts, actions, states.
-5. The other direction: ``benchmarks/lerobot_venv/write_dataset.py`` writes a small dataset with
+5. The other direction: ``benchmarks/studies/lerobot_venv/write_dataset.py`` writes a small dataset with
    LeRobot's own ``LeRobotDataset.create`` / ``add_frame`` / ``save_episode`` (its default AV1 video,
    a 6-D action, one non-square camera), and ``grmg data import`` turns it into video episodes.
 
@@ -37,9 +37,11 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+
 import numpy as np
 import pyarrow.parquet as pq
-from report import RESULTS, add_out_option, save
+from report import RESULTS, add_out_option, save, shown
 
 from grmg.episodes import read_episode
 from grmg.episodes.video import square
@@ -63,11 +65,6 @@ def installed_lerobot(venv: Path) -> str | None:
     probe = "import importlib.metadata as m; print(m.version('lerobot'))"
     result = subprocess.run([venv_python(venv), "-c", probe], capture_output=True, text=True)
     return result.stdout.strip() if result.returncode == 0 else None
-
-
-def shown(path: Path) -> str:
-    """A path for a result file: under the home folder as ~/..., so no machine's layout is recorded."""
-    return f"~/{path.relative_to(Path.home())}" if path.is_relative_to(Path.home()) else path.name
 
 
 def ensure_venv(venv: Path, version: str) -> dict:

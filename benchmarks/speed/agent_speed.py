@@ -1,7 +1,7 @@
 """Closed-loop speed of the GR-MG agent on this machine: control steps per second with and without
 goal generation, where the time goes, and chains per hour.
 
-    MUJOCO_GL=egl python benchmarks/agent_speed.py [--configs tiny,cpu] [--steps 60] [--chains 2] [--threads 1]
+    MUJOCO_GL=egl python benchmarks/speed/agent_speed.py [--configs tiny,cpu] [--steps 60] [--chains 2] [--threads 1]
         [--out STEM] [--quick]
 
 Models are untrained (speed does not depend on the weights): the policy and the goal generator of
@@ -24,9 +24,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
 import torch
@@ -149,7 +152,7 @@ def main() -> None:
         "",
         f"{args.threads} torch thread(s), cameras rendered at {IMAGE_SIZE} px, untrained weights, "
         f"{args.steps} timed steps per mode; load average at the end {meta['load_avg'][0]:.1f} on "
-        f"{meta['cpu_count']} cores (shared machine). `python benchmarks/agent_speed.py`",
+        f"{meta['cpu_count']} cores (shared machine). `python benchmarks/speed/agent_speed.py`",
         "",
         "| config | mode | steps/s | ms/step | goals | ms/goal | policy ms/step | diffusion | policy | sim+rest |",
         "|---|---|---|---|---|---|---|---|---|---|",
