@@ -11,7 +11,7 @@ Data comes from `python -m grmg.cli data generate` (scripted expert; 32 px). The
 held-out action loss (SmoothL1 of the scaled arm actions, BCE of the gripper; z = 0, EMA weights) on
 fully-annotated demonstrations from resets never used for training, plus the held-out future-frame
 and progress losses, and the same action loss on the training demonstrations (the memorisation gap).
-The model is a reduced `cpu` configuration (SMALL below: 32 px, h = 4) so that the whole run fits
+The model is a reduced `cpu-vit` configuration (SMALL below: 32 px, h = 4) so that the whole run fits
 about 30 minutes of one torch thread; the training loop is the shared Trainer, run through
 `PolicyTask` because the CLI offers only the named sizes.
 """
@@ -41,7 +41,7 @@ from grmg.train import TrainConfig, Trainer
 
 TASKS = "open_drawer,close_drawer,slide_door_left,slide_door_right,turn_on_light,turn_off_light"
 IMAGE_SIZE = 32
-SMALL = get_config("cpu").with_(
+SMALL = get_config("cpu-vit").with_(  # the ViT learnt from scratch, as the committed results used
     image_size=IMAGE_SIZE,
     history=4,
     d_model=64,
