@@ -26,13 +26,15 @@ import numpy as np
 import torch
 from report import add_out_option, markdown_table, parse_args, save, settings
 
+from grmg.episodes import read_episode
 from grmg.generation import GenerateConfig, generate
+from grmg.images import resize_square
 from grmg.policy import Policy, get_config
 from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
 from grmg.train import TrainConfig, Trainer
 
 # (batch size, steps) measured per configuration; gpu is cut down so that it fits a CPU run.
-RUNS = {"tiny": (8, 20), "cpu": (32, 8), "gpu": (4, 4)}
+RUNS = {"tiny": (8, 20), "tiny-lite0": (8, 20), "cpu": (32, 8), "cpu-vit": (32, 8), "gpu": (4, 4)}
 
 
 def train_rate(name: str, data: Path, work: Path) -> float:
@@ -56,15 +58,16 @@ def train_rate(name: str, data: Path, work: Path) -> float:
 
 
 def act_ms(name: str, data: Path, calls: int) -> dict[str, float]:
+    """``Policy.act`` on a recorded episode's first frames, at the resolution an agent keeps them."""
     cfg = get_config(name)
-    task = PolicyTask(data, cfg)
-    policy = Policy(task.build_model(), device="cpu")
-    sample = task.dataset()[0]
-    hwc = lambda x: np.ascontiguousarray(x.transpose(0, 2, 3, 1))  # noqa: E731
-    static, wrist, goal = hwc(sample["static"]), hwc(sample["wrist"]), hwc(sample["goal"][None])[0]
+    policy = Policy(PolicyTask(data, cfg).build_model(), device="cpu")
+    episode = read_episode(min(data.glob("*.mcap")))
+    size, h = cfg.input_size, cfg.history
+    static, wrist = (np.stack([resize_square(f, size) for f in episode.images[c][:h]]) for c in ("static", "wrist"))
+    goal = resize_square(episode.images["static"][-1], size)
     out = {}
-    for key, t in (("act_ms_full", cfg.history), ("act_ms_first", 1)):
-        args = (static[:t], wrist[:t], sample["states"][:t], "open the drawer", goal)
+    for key, t in (("act_ms_full", h), ("act_ms_first", 1)):
+        args = (static[:t], wrist[:t], episode.states[:t], "open the drawer", goal)
         policy.act(*args)  # warm-up (and the instruction's embedding)
         times = []
         for _ in range(calls):
