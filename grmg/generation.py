@@ -24,7 +24,7 @@ and ``created``). An attempt whose setup is infeasible or whose demonstration fa
 An exception or Ctrl-C while an episode is being written discards that episode's partial file: a
 generated episode is reproducible from its seed, so a truncated copy has no value. Only a kill
 that leaves no chance to clean up leaves a partial, which the recordings folder's recovery handles.
-No torch here (DESIGN.md arrows).
+No torch here (docs/architecture.md, "Layers").
 """
 
 from __future__ import annotations

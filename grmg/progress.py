@@ -2,7 +2,7 @@
 
 Shared by the goal-generation dataset (targets), the goal generator (prompt construction) and the
 closed-loop agent (which feeds the policy's predicted progress back into the prompt), so the three
-can never disagree on the formula (DESIGN.md, "Goal generator").
+can never disagree on the formula (docs/architecture.md, "Goal generator").
 """
 
 from __future__ import annotations

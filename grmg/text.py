@@ -9,7 +9,7 @@ Offline by construction: the model is read from the package folder with `local_f
 Hugging Face offline switches are set before transformers is imported, so nothing can download.
 
 Token sequences are padded (with zeros, masked out) to a fixed `MAX_TOKENS` = 64, [CLS] and [SEP]
-included. The longest benchmark prompt (instruction plus the progress sentence of DESIGN.md) is 20
+included. The longest benchmark prompt (instruction plus the progress sentence of grmg/progress.py) is 20
 tokens and the progress sentence alone 12, which leaves room for about 40 words typed by a user; a
 fixed length keeps cached rows stackable and batch shapes static. A longer prompt is an error, not a
 silent truncation, because truncation would cut the progress sentence off its end.

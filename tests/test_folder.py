@@ -64,7 +64,7 @@ def foreign_mcap(path: Path) -> Path:
 
 @pytest.fixture
 def messy_folder(tmp_path, frames):
-    """Three good episodes and one file of every kind of trouble the issue names."""
+    """Three good episodes and one file of every kind of trouble verify must name."""
     good = {
         "full": write(tmp_path, make_meta(id="a-full"), frames),
         "no_text": write(tmp_path, make_meta(id="b-play", annotation="no_text", instruction="", source="play"), frames),

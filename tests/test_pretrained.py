@@ -22,7 +22,7 @@ from grmg.pretrained import ROOT, pretrained_dir, resolve
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.viz.sinks import verify_rrd
 
-SHIPPED_MB = 30  # "a few tens of MB at most" (issue 8)
+SHIPPED_MB = 30  # the shipped checkpoints stay a few tens of MB at most: they are part of the package
 
 
 @pytest.fixture(autouse=True)

@@ -1,16 +1,17 @@
 """Turning the gizmo's absolute EE target into the 7-D delta action that is both executed and recorded.
 
-The episode format stores DESIGN's action: ``[dx, dy, dz, droll, dpitch, dyaw, gripper]`` with the
-deltas in the *current EE frame* and the rotation delta as ``Rz(yaw) Ry(pitch) Rx(roll)``. Teleop
-could drive the arm with ``TabletopEnv.move_ee_to`` and afterwards write down the delta between the
-achieved poses, but that delta is only what happened, not what was commanded: replaying it through
-``env.step`` lands short wherever the arm lagged, and the error accumulates. So the workbench does
-the opposite: each control step it converts the target into the delta *towards* it
-(``grmg.sim.ee_delta``, the expert's conversion too), already within the action limits that
-``env.step`` would clip to, and executes exactly that delta with ``env.step``. The recorded action
-is then the executed action, bit for bit, and replaying an episode's actions from its start state
-reproduces its trajectory (the test checks it) -- the same semantics as the scripted expert's and
-the policy's actions, so all three sources mix in training.
+The episode format stores the 7-D action (docs/architecture.md, "Actions and observations"):
+``[dx, dy, dz, droll, dpitch, dyaw, gripper]`` with the deltas in the *current EE frame* and the
+rotation delta as ``Rz(yaw) Ry(pitch) Rx(roll)``. Teleop could drive the arm with
+``TabletopEnv.move_ee_to`` and afterwards write down the delta between the achieved poses, but that
+delta is only what happened, not what was commanded: replaying it through ``env.step`` lands short
+wherever the arm lagged, and the error accumulates. So the workbench does the opposite: each control
+step it converts the target into the delta *towards* it (``grmg.sim.ee_delta``, the expert's
+conversion too), already within the action limits that ``env.step`` would clip to, and executes
+exactly that delta with ``env.step``. The recorded action is then the executed action, bit for bit,
+and replaying an episode's actions from its start state reproduces its trajectory (the test checks
+it) -- the same semantics as the scripted expert's and the policy's actions, so all three sources
+mix in training.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """What the instruction field and the "No text label" checkbox mean for an episode.
 
-Three outcomes are all normal (DESIGN.md, "What the user does"): typed or picked text gives a
+Three outcomes are all normal (docs/architecture.md, "What the user does"): typed or picked text gives a
 ``full`` episode, the checkbox or an empty field gives ``no_text``. When the text is one of a task's
 phrasings (compared without case, surrounding space or a final full stop), the episode also gets
 that task's name, and its success predicate is evaluated when the episode is saved.

@@ -9,7 +9,7 @@ What is measured, in the real workbench (viser server, MuJoCo, mink; nothing stu
   body). Their sum gives the fastest the loop could run unpaced; it is paced at the control rate.
   A breakdown on a separate simulator: IK + physics, the two renders, the two JPEG encodings.
 - *rates while dragging*: control steps/s (10 by design) and 3D-view pushes/s (interpolated
-  between control steps; the issue asks >= 30 Hz while the arm moves), while a scripted tab drags
+  between control steps; the aim is >= 30 Hz while the arm moves), while a scripted tab drags
   the gizmo around a circle.
 - *latency*: a scripted tab (viser's websocket protocol, like the browser) moves the gizmo 5 cm;
   measured from sending the message until (a) the server holds the new target, (b) the next control

@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--kl-weights", default="1.0,0.01", help="w_kl values to train with (1.0 is DESIGN.md's)")
+    parser.add_argument("--kl-weights", default="1.0,0.01", help="w_kl values to train with (1.0 is the paper's)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     folders = {"expert": args.work / "expert", "play": args.work / "play"}

@@ -5,8 +5,8 @@
 
 The goal image is an *oracle*: the final frame of the scripted expert's demonstration from the same
 reset (restored with the simulator's exact state save/restore), not a generated one. That isolates
-the policy from the goal generator; GR-MG's full agent (issue 7) replaces it with generated goals.
-Only the chunk's first action is executed and the policy re-plans every step (DESIGN.md). Success is
+the policy from the goal generator; GR-MG's full agent (grmg/agents) replaces it with generated goals.
+Only the chunk's first action is executed and the policy re-plans every step, as GR-MG does. Success is
 the task's own predicate. The same resets are run by the untrained network (same config, its initial
 weights) as the chance baseline: some tasks (closing the drawer) can succeed by a lucky push.
 """

@@ -1,7 +1,7 @@
 """ACT-style temporal ensembling of overlapping action chunks (Zhao et al., 2023).
 
 Without it the agent executes only the first action of each chunk and re-plans every step (GR-MG's
-rule, DESIGN.md). With it, every chunk predicted in the last k steps still holds an action for the
+rule, docs/architecture.md, "Policy"). With it, every chunk predicted in the last k steps still holds an action for the
 current step; those are averaged with weights ``exp(-m * i)``, ``i = 0`` for the oldest prediction,
 as ACT does: older predictions weigh more, which smooths the motion without lagging behind because
 the newest one is always part of the mix. The gripper is averaged too and thresholded back to the

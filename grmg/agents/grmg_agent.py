@@ -1,5 +1,5 @@
 """The closed-loop GR-MG agent: a goal generator and a policy behind the evaluation harness's
-:class:`grmg.sim.runner.Agent` interface (DESIGN.md, "Goal generator" and "Policy").
+:class:`grmg.sim.runner.Agent` interface (docs/architecture.md, "GR-MG facts the code keeps").
 
 Per subtask: the history is cleared and progress starts at 0; at step 0 and then every n steps the
 goal image is generated from the current static image, the instruction and the progress (the

@@ -1,4 +1,4 @@
-"""Goal-generation samples (DESIGN.md, "Goal generator"): every frame of every episode with text.
+"""Goal-generation samples (docs/architecture.md, "Goal generator"): every frame of every episode with text.
 
 A sample is the current static frame, the static frame ``N`` steps ahead (clamped to the last frame),
 the instruction and the progress bin of the current frame. GR-MG's code draws N uniformly from 20-22

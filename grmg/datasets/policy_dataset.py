@@ -1,4 +1,4 @@
-"""Policy samples (DESIGN.md, "Policy"): windows of ``h`` steps from every episode with actions
+"""Policy samples (docs/architecture.md, "Policy"): windows of ``h`` steps from every episode with actions
 (or, with ``use_actions=False``, the video stage's: every episode with frames).
 
 Per window step ``t`` (episode frame ``s + t``) a sample holds both cameras, the raw state, the

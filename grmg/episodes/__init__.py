@@ -1,4 +1,5 @@
-"""Episode files: one MCAP file per episode (DESIGN.md "Episode file"; channels in recordings/README.md).
+"""Episode files: one MCAP file per episode (docs/architecture.md, "Episode files"; channels in
+recordings/README.md).
 
 No torch here: the format is read by tools, the workbench and data loaders alike.
 """

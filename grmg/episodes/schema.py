@@ -4,7 +4,8 @@ MCAP metadata values are strings, so the record is a flat ``str -> str`` dict. E
 present (empty string for "unknown"/"none") so that a reader never has to guess whether a missing key
 means "not set" or "written by an older version" -- the latter is what ``schema_version`` is for.
 Validation is strict and names the offending field and value, because a wrong annotation or
-embodiment silently routes an episode into the wrong training set (DESIGN.md, "Partial annotation").
+embodiment silently routes an episode into the wrong training set (docs/architecture.md,
+"Partial annotation").
 """
 
 from __future__ import annotations

@@ -1,12 +1,13 @@
 """Recording one episode to ``<folder>/<id>.mcap.partial`` and publishing it as ``<id>.mcap`` on save.
 
-Crash safety is the point of this module (issue 3): the metadata record goes first, chunks are small
-and are flushed *and fsynced* at least every ``flush_every_s`` of wall time or ``flush_every_frames``
-frames, so a process killed mid-episode loses at most the last chunk. The finished file only appears
-under its final name through an atomic rename after a final fsync, so a ``*.mcap`` file is always
-complete; anything still named ``*.mcap.partial`` is left for ``recovery.recover_partial``. From the
-instant the partial appears until it is renamed into place or unlinked, the writer holds its
-exclusive ``flock`` (``locks.create_locked``), so a listing or a recovery pass never touches a live file.
+Crash safety is the point of this module (docs/architecture.md, "Episode files"): the metadata
+record goes first, chunks are small and are flushed *and fsynced* at least every ``flush_every_s``
+of wall time or ``flush_every_frames`` frames, so a process killed mid-episode loses at most the
+last chunk. The finished file only appears under its final name through an atomic rename after a
+final fsync, so a ``*.mcap`` file is always complete; anything still named ``*.mcap.partial`` is
+left for ``recovery.recover_partial``. From the instant the partial appears until it is renamed into
+place or unlinked, the writer holds its exclusive ``flock`` (``locks.create_locked``), so a listing
+or a recovery pass never touches a live file.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ PARTIAL_SUFFIX = ".mcap.partial"
 class WriterConfig:
     jpeg_quality: int = 90
     chunk_size: int = 256 * 1024  # bytes; a chunk is closed when it grows past this
-    flush_every_s: float = 0.5  # wall time between durable flushes (issue 3 asks for <= 1 s)
+    flush_every_s: float = 0.5  # wall time between durable flushes: a crash loses at most this much
     flush_every_frames: int = 10  # ... or after this many frames, whichever comes first
 
 

@@ -23,7 +23,7 @@ class GoalGenConfig:
     attention_head_dim: int = 16
     norm_num_groups: int = 8
     text_dim: int = 384  # all-MiniLM-L6-v2 token embeddings
-    # Diffusion (DESIGN.md, "Goal generator"): DDPM training, a fast multistep sampler at inference.
+    # Diffusion (docs/architecture.md, "Goal generator"): DDPM training, a fast multistep sampler at inference.
     train_timesteps: int = 1000
     # What is diffused and what the UNet outputs. "image": the goal itself, "change": (goal - current) / 2,
     # which is zero wherever the scene does not move in the N steps, so a model that has learnt nothing yet

@@ -49,7 +49,7 @@ class GoalGenerator:
         self.text = get_text_encoder(self.device)
 
     def prompts(self, instructions: Sequence[str], progress: Sequence[float]) -> list[str]:
-        """Progress in [0, 1] is floored to its bin (DESIGN.md); ignored by a no-progress model."""
+        """Progress in [0, 1] is floored to its bin (grmg/progress.py); ignored by a no-progress model."""
         if self.config.use_progress:
             return [progress_prompt(i, bin_of_progress(p)) for i, p in zip(instructions, progress, strict=True)]
         return [progress_prompt(i, None) for i in instructions]

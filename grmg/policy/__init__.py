@@ -1,4 +1,4 @@
-"""GR-MG's multi-modal goal-conditioned policy (DESIGN.md, "Policy"): a GPT-style causal transformer
+"""GR-MG's multi-modal goal-conditioned policy (docs/architecture.md, "Policy"): a GPT-style causal transformer
 over the goal image, the instruction, the robot state and both cameras, with a cVAE action-chunk
 head, a progress head and a future-frame head.
 

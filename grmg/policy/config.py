@@ -87,7 +87,7 @@ class PolicyConfig(JsonConfig):
     dec_patch: int = 16
     dec_dim: int = 64
     dec_layers: int = 1
-    # Ablations (DESIGN.md "GR-MG facts"): w/o text = goal image only; w/o image = text only (GR-1-like).
+    # Ablations (docs/architecture.md, "Policy"): w/o text = goal image only; w/o image = text only (GR-1-like).
     use_text: bool = True
     use_goal_image: bool = True
     # Input/target scales, so the network sees values of order one (see grmg/policy/state.py).
@@ -95,7 +95,7 @@ class PolicyConfig(JsonConfig):
     gripper_scale: float = 0.08  # m: the fully open width
     action_pos_scale: float = 0.05  # m per step: the expert moves at most 4.5 cm per step
     action_rot_scale: float = 0.3  # rad per step: the expert turns at most 0.3 rad per step
-    # Loss weights (DESIGN.md).
+    # Loss weights (docs/architecture.md, "Policy").
     w_arm: float = 1.0
     w_gripper: float = 0.01
     w_kl: float = 1.0

@@ -1,11 +1,11 @@
 """Read-out heads on the query tokens: progress from [PROG], future frames from [OBS].
 
-Progress is a sigmoid regression of (t+1)/N: the closed loop feeds it back into the goal
-generator's prompt (DESIGN.md). The future-image head is GR-1's auxiliary task: from the step's
-[OBS] tokens, a small MAE-style decoder paints frame t + future_offset of both cameras, one patch per
-learned mask token. Its target is each patch normalised to zero mean and unit variance (MAE's
-normalised-pixel loss), so the loss rewards structure (edges, where the gripper will be) rather than
-the flat table colour that dominates raw pixels.
+Progress is a sigmoid regression of (t+1)/N: the closed loop feeds it back into the goal generator's
+prompt (docs/architecture.md, "Goal generator"). The future-image head is GR-1's auxiliary task:
+from the step's [OBS] tokens, a small MAE-style decoder paints frame t + future_offset of both
+cameras, one patch per learned mask token. Its target is each patch normalised to zero mean and unit
+variance (MAE's normalised-pixel loss), so the loss rewards structure (edges, where the gripper will
+be) rather than the flat table colour that dominates raw pixels.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Images -> a few tokens: a small ViT shared by both cameras and the goal, then a perceiver resampler.
 
-No pretrained image model exists offline (DESIGN.md, "What replaces what we cannot download"), so
+No pretrained image model exists offline (docs/architecture.md, "Design decisions"), so
 the encoder is trained with the policy. One network serves every image so the static camera, the
 wrist camera and the goal share what they learn; a learned camera embedding added to the patch
 tokens tells it which camera it is looking at (the goal is a static-camera frame). The resampler's

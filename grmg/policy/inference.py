@@ -2,7 +2,7 @@
 
 A closed-loop agent keeps the observations since its subtask started (at most h of them: the
 history grows from 1 to h, then slides) and calls ``act`` every control step; it executes only the
-chunk's first action and re-plans (DESIGN.md). ``act`` runs the very forward pass training runs,
+chunk's first action and re-plans (docs/architecture.md, "Policy"). ``act`` runs the very forward pass training runs,
 with T <= h steps: the causal mask makes the step-T outputs of a T-step forward identical to those
 of a longer window's step T, so a short history at a subtask's start is not an out-of-distribution
 input but exactly a prefix the model was trained on.

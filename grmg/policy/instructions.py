@@ -3,7 +3,7 @@
 Shared by training (the batch collate) and inference (``Policy.act``), so both treat the empty
 instruction the same way: it is not encoded at all, its row is zeros and flagged False, and the
 model puts its learned null token there (``PolicyModel._text_token``). That is how pretraining uses
-``no_text`` episodes (DESIGN.md: "the empty string as the text of no_text ones") and how an
+``no_text`` episodes (docs/architecture.md, "Partial annotation": the empty string is their text) and how an
 unlabelled instruction at inference reaches the model.
 """
 

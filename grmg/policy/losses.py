@@ -1,4 +1,4 @@
-"""The policy's training loss (DESIGN.md): SmoothL1(arm) + 0.01 BCE(gripper) + 1.0 KL
+"""The policy's training loss (docs/architecture.md, "Policy"): SmoothL1(arm) + 0.01 BCE(gripper) + 1.0 KL
 + 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config.
 
 Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk and,

@@ -1,4 +1,4 @@
-"""Token order and the trunk's attention mask (DESIGN.md, "Policy").
+"""Token order and the trunk's attention mask (docs/architecture.md, "Policy").
 
 The sequence is ``[goal tokens] + step 0 + step 1 + ... + step T-1`` and every step holds the same
 slots in the same order::

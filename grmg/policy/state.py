@@ -1,6 +1,6 @@
 """The policy's input and output conversions: relative state in, scaled EE-frame actions out.
 
-State (DESIGN.md: "relative to the first frame of the window"). The raw 15-vector is
+State relative to the first frame of the window (docs/architecture.md, "Policy"). The raw 15-vector is
 ``[ee_pos 3, ee_quat wxyz 4, gripper width 1, joints 7]`` in the world frame. With ``p0, R0`` the
 first step's EE pose, step ``t`` becomes
 

@@ -1,6 +1,6 @@
 """Training the policy on the shared loop: its data stages, the text input and the loss.
 
-Stages (DESIGN.md, "Partial annotation"; GR-MG trains the policy in two steps, after initialising it
+Stages (docs/architecture.md, "Partial annotation"; GR-MG trains the policy in two steps, after initialising it
 from video pretraining):
 
 - ``video``: every episode with frames, ``no_action`` ones (hand and imported videos) included, as
@@ -119,8 +119,8 @@ class PolicyTask(TrainTask):
         return total, {k: v.detach() for k, v in terms.items()}
 
 
-# The loop's settings per model size: DESIGN.md's AdamW at lr 1e-3 with warmup, cosine and clipping
-# at 1.0. `cpu` is about an hour on two shared cores (~19 samples/s, benchmarks/results/policy_speed.md).
+# The loop's settings per model size: the paper's AdamW at lr 1e-3 with warmup, cosine and clipping
+# at 1.0. `cpu-vit` is about an hour on two shared cores (~19 samples/s, benchmarks/results/policy_speed.notes.md).
 _TINY = TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every=10, ckpt_every=100)
 TRAIN_PRESETS = {
     "tiny": _TINY,

@@ -1,9 +1,10 @@
 """The tabletop environment: reset from a seed, step 7-D EE actions, observe cameras and state.
 
-Action contract (DESIGN.md): ``[dx, dy, dz, droll, dpitch, dyaw, gripper]`` with the deltas in the
-*current EE frame* (metres, radians; rotation delta is ``Rz(yaw) Ry(pitch) Rx(roll)`` applied on
-the right), gripper 1 = open, 0 = closed. One action is one control step (10 Hz by default);
-physics runs ``physics_dt`` substeps underneath.
+Action contract (docs/architecture.md, "Actions and observations"):
+``[dx, dy, dz, droll, dpitch, dyaw, gripper]`` with the deltas in the *current EE frame* (metres,
+radians; rotation delta is ``Rz(yaw) Ry(pitch) Rx(roll)`` applied on the right), gripper 1 = open,
+0 = closed. One action is one control step (10 Hz by default); physics runs ``physics_dt`` substeps
+underneath.
 
 Embodiments (``EnvConfig.embodiment``, grmg/sim/embodiments.py): ``"arm"`` is the Franka-like arm
 driven by mink IK; ``"hand"`` is the same hand floating with no arm (the stand-in for human videos),

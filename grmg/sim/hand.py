@@ -1,6 +1,6 @@
 """The floating hand: the shared two-finger hand (grmg/sim/gripper.py) with no arm behind it.
 
-This is the simulator's stand-in for human videos (DESIGN.md, "Partial annotation"): a different
+This is the simulator's stand-in for human videos (docs/architecture.md, "Partial annotation"): a different
 body doing the same tasks in the same scene. The hand hangs on six servoed joints of an invisible
 mount, three slides along world x, y, z and three hinges yaw, pitch, roll, all pivoting at the EE
 site. So the joint positions *are* the EE pose (``R = Rz(yaw) Ry(pitch) Rx(roll) @ HAND_REST_ROT``,

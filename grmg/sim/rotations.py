@@ -1,6 +1,6 @@
 """Small SO(3) helpers in NumPy.
 
-The simulator must not depend on torch or scipy, and the action contract (DESIGN.md) needs exactly
+The simulator must not depend on torch or scipy, and the action contract (docs/architecture.md) needs exactly
 one Euler convention everywhere: a rotation delta ``(roll, pitch, yaw)`` means
 ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``, applied on the right of the current EE rotation, i.e. in the
 EE frame.
