@@ -107,7 +107,7 @@ def markdown(card: dict) -> str:
         )
     lines += [
         "",
-        "## Goal images (held-out episodes of the training data, id-hash split)",
+        "## Goal images (the held-out id-hash split of --data; the data line says which episodes)",
         "",
         "| goals | region | n | MSE (0-255) | PSNR dB (of the mean MSE) | SSIM |",
         "|---|---|---|---|---|---|",
@@ -208,6 +208,8 @@ def main() -> int:
     }
     if args.study:
         card["study"] = json.loads(Path(args.study).read_text())
+        first_grmg_run = next(iter(card["study"].get("grmg", {}).values()), {})
+        card["agent_settings"] = agent_settings or first_grmg_run.get("settings", {}).get("agent", {})
         card["study_table"] = Path(args.study).with_suffix(".md").read_text()
     card = portable(card, *folders)
     (out / "eval.json").write_text(json.dumps(card, indent=1))
