@@ -1,7 +1,7 @@
 """The checkpoints shipped inside the package, so a fresh install can run the GR-MG agent untrained.
 
-``default`` names the ``cpu`` goal generator and the ``cpu-vit`` policy (then named ``cpu``) trained
-on this project's expert data (variants A-C); ``grmg/pretrained/default/MODEL_CARD.md`` says how
+``default`` names the ``cpu`` goal generator and the ``cpu`` policy (frozen ImageNet backbone) trained
+on this project's expert data (variants A-C, all 20 tasks); ``grmg/pretrained/default/MODEL_CARD.md`` says how
 they were trained and how well they do. They are ordinary checkpoint folders (config.json +
 model.safetensors, weights stored as float16 to halve the download, loaded into float32 models), so
 everything that takes a checkpoint path also takes them. The name is resolved where the agent is
