@@ -1,4 +1,4 @@
-"""benchmarks/workbench_load.py at small scale: two scripted tabs watch while a third drags the arm
+"""benchmarks/speed/workbench_load.py at small scale: two scripted tabs watch while a third drags the arm
 and records for 20 s. Asserted: one frame per control step (as many frames as steps ran while
 recording, each frame the state the previous step ended in) and a saved episode that verifies.
 The benchmark's rates and memory figures are reported by the script, never asserted here."""
@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks" / "speed"))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 from workbench_load import LoadRun, LoadSettings, loop_rate, rss_trend

@@ -1,6 +1,6 @@
 """Seconds per goal image of the shipped goal generator at each sampling setting, on one CPU thread.
 
-    python benchmarks/goalgen_sampling_speed.py [--goalgen default] [--rounds 7] [--steps 1,2,3,4] [--out STEM]
+    python benchmarks/speed/goalgen_sampling_speed.py [--goalgen default] [--rounds 7] [--steps 1,2,3,4] [--out STEM]
 
 Every setting of ``goalgen_sampling.few_step_settings``, the 10-step baseline, and the chosen setting
 with the UNet in the default (contiguous) memory layout instead of channels-last, are loaded once
@@ -17,10 +17,15 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from goalgen_sampling import BASELINE, Setting, few_step_settings, forwards_per_goal
 from report import RESULTS, add_out_option, markdown_table, parse_args, save, settings
 

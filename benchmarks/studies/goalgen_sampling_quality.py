@@ -1,6 +1,6 @@
 """Goal image quality of one goal generator at each few-step sampling setting, on fresh episodes.
 
-    MUJOCO_GL=egl python benchmarks/goalgen_sampling_quality.py --data DIR [--goalgen default] \
+    MUJOCO_GL=egl python benchmarks/studies/goalgen_sampling_quality.py --data DIR [--goalgen default] \
         [--split all] [--samples 160] [--steps 1,2,3,4] [--out benchmarks/results/goalgen_sampling_quality_D]
 
 Every setting of ``goalgen_sampling.few_step_settings`` and the 10-step baseline is scored with
@@ -17,12 +17,16 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared helpers
+
 from goalgen_sampling import BASELINE, few_step_settings, forwards_per_goal
 from report import RESULTS, add_out_option, markdown_table, save, settings
 

@@ -1,6 +1,6 @@
 """The workbench under load: several tabs watching while one drags the arm and records, for minutes.
 
-    MUJOCO_GL=egl python benchmarks/workbench_load.py [--tabs 5] [--browser] [--watch-s 300] [--long-s 600]
+    MUJOCO_GL=egl python benchmarks/speed/workbench_load.py [--tabs 5] [--browser] [--watch-s 300] [--long-s 600]
                                                       [--out benchmarks/results/workbench_load]
 
 The real workbench (viser server, MuJoCo, mink, the episode writer; nothing stubbed) on a free
@@ -48,7 +48,8 @@ from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the scripted tab and headless Chromium
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))  # the scripted tab and headless Chromium
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
 from report import add_out_option, markdown_table, save, settings
