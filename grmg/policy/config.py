@@ -1,9 +1,12 @@
-"""The policy's architecture and loss settings, and the three named sizes.
+"""The policy's architecture and loss settings, and the named sizes.
 
 One frozen dataclass rebuilds the model: it is what a checkpoint's ``config.json`` stores under
-"model", so ``from_json`` refuses unknown fields (a typo must not silently become a default).
-``tiny`` exists for tests (a forward in milliseconds), ``cpu`` is sized to train on two CPU cores in
-about an hour (64 px), ``gpu`` is the same code wider and deeper at 128 px.
+"model", so ``from_json`` refuses unknown fields (a typo must not silently become a default), and its
+defaults are those of the earliest checkpoints (a ViT learnt from scratch, no absolute pose), so they
+keep loading. ``tiny`` and ``tiny-lite0`` exist for tests (a forward in milliseconds); ``cpu``, the
+shipped size, reads 64 px cameras through the frozen ImageNet backbone and trains in under an hour
+on two CPU cores from cached features; ``cpu-vit`` is the earlier ViT default, the backbone's
+control; ``gpu`` is the backbone at 128 / 96 px with a wider, deeper trunk.
 """
 
 from __future__ import annotations
