@@ -204,6 +204,7 @@ def test_cached_and_uncached_frames_agree(folder: Path, tmp_path: Path) -> None:
     plain = PolicyDataset.from_folder(folder, config=cfg)
     cached = PolicyDataset.from_folder(folder, config=cfg, cache_dir=tmp_path / "c")
     again = PolicyDataset.from_folder(folder, config=cfg, cache_dir=tmp_path / "c")  # reads the existing entries
+
     def item(ds: PolicyDataset, i: int) -> dict:
         np.random.seed(i)  # the goal and the truncation are drawn per access
         return ds[i]

@@ -46,13 +46,16 @@ def test_tables_and_ordering(reports) -> None:
     assert [r[0] for r in rows] == ["hurried expert", "random"]
     assert rows[0][6].startswith(f"{reports['hurried expert']['avg_len']:.2f} ± ")
     assert rows[1][7] == "0.50" and rows[0][7] == ""
+
     def report(**full: float) -> dict:
         return {"generated": {"full": full}}
 
     goals = tables.goal_rows({"g": [report(mse=10.0, psnr=20.0, ssim=0.5), report(mse=20.0, psnr=22.0, ssim=0.7)]})
     assert goals == [["g", "15.0 ± 7.1", "21.00 ± 1.41", "0.600 ± 0.141"]]
-    two = {"a": [report(psnr=20.0, ssim=0.6), report(psnr=21.0, ssim=0.5)],
-           tables.COPY: [report(psnr=19.0, ssim=0.7), report(psnr=22.0, ssim=0.7)]}
+    two = {
+        "a": [report(psnr=20.0, ssim=0.6), report(psnr=21.0, ssim=0.5)],
+        tables.COPY: [report(psnr=19.0, ssim=0.7), report(psnr=22.0, ssim=0.7)],
+    }
     assert tables.paired(two, "a", tables.COPY).endswith("PSNR +1.00, -1.00 dB, SSIM -0.100, -0.200")
     assert tables.versus_copy(two).startswith("a does not beat copying the current frame (PSNR 20.50 vs 20.50")
     assert "It matches" in tables.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])

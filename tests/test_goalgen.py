@@ -95,7 +95,7 @@ def test_guidance_is_one_forward_pass_per_step_over_the_conditionings_it_needs(
 
 
 def test_one_trailing_step_is_the_clean_estimate_from_pure_noise() -> None:
-    """"trailing" puts a single step at the last training timestep (pure noise); DDIM's old default
+    """ "trailing" puts a single step at the last training timestep (pure noise); DDIM's old default
     "leading" puts it at timestep 0, which asks a clean-data denoiser to denoise pure noise."""
     seen = []
     for spacing, first in (("trailing", 999), ("leading", 0), (None, 0)):

@@ -18,12 +18,16 @@ LAYERS: list[tuple[str, frozenset[str]]] = [
     ("evaluation and agents", frozenset({"grmg.evaluation", "grmg.agents"})),
     ("models", frozenset({"grmg.policy", "grmg.goalgen", "grmg.pretrained"})),
     ("training loop", frozenset({"grmg.train"})),
-    ("formats and data", frozenset({"grmg.checkpoint", "grmg.datasets", "grmg.generation", "grmg.interop",
-                                    "grmg.viz"})),
+    (
+        "formats and data",
+        frozenset({"grmg.checkpoint", "grmg.datasets", "grmg.generation", "grmg.interop", "grmg.viz"}),
+    ),
     ("episodes", frozenset({"grmg.episodes"})),
     ("sim", frozenset({"grmg.sim"})),
-    ("utilities", frozenset({"grmg.text", "grmg.images", "grmg.progress", "grmg.jsonconfig", "grmg.lazy",
-                             "grmg.signals"})),
+    (
+        "utilities",
+        frozenset({"grmg.text", "grmg.images", "grmg.progress", "grmg.jsonconfig", "grmg.lazy", "grmg.signals"}),
+    ),
 ]
 
 

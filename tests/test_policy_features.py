@@ -128,7 +128,10 @@ def test_policy_with_backbone_trains_and_acts_on_its_cached_features(recordings:
     cached = FeatureCache(cache_dir, LITE).load(path, episode.meta, len(episode))
     t, goal_at = 2, 5
     chunk, progress = policy.act(
-        episode.images["static"][:t], episode.images["wrist"][:t], episode.states[:t], episode.meta.instruction,
+        episode.images["static"][:t],
+        episode.images["wrist"][:t],
+        episode.states[:t],
+        episode.meta.instruction,
         episode.images["static"][goal_at],
     )
     # act encodes the frames as recorded: copy 0 of the training cache, through the same forward

@@ -54,4 +54,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--goalgen", default="default", help="... and goal generator checkpoint (default: the shipped one)")
     p.set_defaults(func=_run)
-

@@ -81,5 +81,6 @@ def main() -> None:
     headers = ["dataset", "samples", "no cache /s", "cache /s", "speedup", "cache build s"]
     save(args.out, markdown_table(title, headers, table), {"settings": settings(args), "rows": rows})
 
+
 if __name__ == "__main__":
     main()

@@ -58,8 +58,15 @@ def main() -> None:
         folder = Path(tmp)
         start = time.perf_counter()
         for i in range(args.episodes):
-            meta = EpisodeMeta(id=f"ep{i:03d}", annotation="full", instruction="open the drawer", task="open_drawer",
-                               embodiment="arm", source="expert", control_hz=10.0)
+            meta = EpisodeMeta(
+                id=f"ep{i:03d}",
+                annotation="full",
+                instruction="open the drawer",
+                task="open_drawer",
+                embodiment="arm",
+                source="expert",
+                control_hz=10.0,
+            )
             with EpisodeWriter(folder, meta) as w:
                 for obs, action in frames:
                     w.add_frame(obs, action)

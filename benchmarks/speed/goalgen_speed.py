@@ -95,5 +95,6 @@ def main() -> None:
     md = markdown_table(f"Goal generator speed (CPU, {args.threads} threads)", headers, table)
     save(args.out, md, {"settings": settings(args), "rows": rows})
 
+
 if __name__ == "__main__":
     main()

@@ -51,7 +51,9 @@ def add_agent_options(p: argparse.ArgumentParser, goalgen_options: bool = True) 
     )
     g.add_argument("--ensemble", action="store_true", help="ACT-style temporal ensembling of overlapping chunks")
     g.add_argument(
-        "--goal-source", default="generated", choices=["generated", "oracle", "copy", "blank"],
+        "--goal-source",
+        default="generated",
+        choices=["generated", "oracle", "copy", "blank"],
         help="generated (GR-MG, default); oracle: the frame the scripted expert reaches from the same state; "
         "copy: the current frame; blank: a black image (what the goal image is worth)",
     )

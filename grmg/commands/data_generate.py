@@ -122,13 +122,13 @@ def register(data_sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="recordings folder to write into")
+    p.add_argument("--episodes", type=int, metavar="N", help="number of episodes to write (of chains with --chains)")
     p.add_argument(
-        "--episodes", type=int, metavar="N", help="number of episodes to write (of chains with --chains)"
-    )
-    p.add_argument(
-        "--recipe", choices=["policy"], help="policy: the shipped policy's training set in one command (all 20 "
+        "--recipe",
+        choices=["policy"],
+        help="policy: the shipped policy's training set in one command (all 20 "
         "tasks, at least ~100 demonstrations each over A-C: 50 per task from resets, 210 chains, more pushes and "
-        "placings; --seed shifts it, default 0)"
+        "placings; --seed shifts it, default 0)",
     )
     p.add_argument("--tasks", metavar="A,B,...", help="comma-separated task names (default: all; see `grmg tasks`)")
     p.add_argument("--variants", metavar="A,B,C", help="comma-separated scene variants (default: A,B,C, D held out)")

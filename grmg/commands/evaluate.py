@@ -97,14 +97,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         recorder = EvalRecorder()
     try:
         report = evaluate(
-        make_agent,
-        variant=args.variant.upper(),
-        chains=args.chains,
-        seed=args.seed,
-        max_steps=args.max_steps,
-        instructions=instructions,
-        env_config=env_config,
-        progress=not args.quiet,
+            make_agent,
+            variant=args.variant.upper(),
+            chains=args.chains,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            instructions=instructions,
+            env_config=env_config,
+            progress=not args.quiet,
             workers=args.workers,
             observer=recorder,
             tasks=tasks,
@@ -182,9 +182,11 @@ def goal_image_table(report: GoalEvalReport, split: str) -> str:
                 continue
             rows.append(f"{label:42} {s.n:6}  {s.mse:6.1f}  {s.psnr:6.2f}  {s.psnr_per_frame_mean:6.2f}  "
                         f"{s.ssim:5.3f}  {s.pixel_fraction:5.3f}")  # fmt: skip
-    rows.append("PSNR* (dB): of the mean MSE over the frames; PSNR** (dB): mean of each frame's PSNR (a frame "
-                "reproduced exactly counts as 100 dB). Changed region: pixels where any channel of the true goal "
-                "differs from the current frame by more than 25 of 255, dilated by 5x5; frames with none are left out.")
+    rows.append(
+        "PSNR* (dB): of the mean MSE over the frames; PSNR** (dB): mean of each frame's PSNR (a frame "
+        "reproduced exactly counts as 100 dB). Changed region: pixels where any channel of the true goal "
+        "differs from the current frame by more than 25 of 255, dilated by 5x5; frames with none are left out."
+    )
     return "\n".join(rows)
 
 

@@ -78,8 +78,11 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--init", type=Path, metavar="CKPT", help="start from this checkpoint's (or run's) weights")
     sizes = ["tiny", "tiny-lite0", "cpu", "cpu-vit", "gpu"]  # grmg.policy.config.CONFIGS (imports torch)
     p.add_argument(
-        "--config", choices=sizes, default="cpu", help="model size (default cpu: frozen ImageNet backbone; cpu-vit: a "
-        "ViT learnt from scratch; tiny, tiny-lite0: tests)"
+        "--config",
+        choices=sizes,
+        default="cpu",
+        help="model size (default cpu: frozen ImageNet backbone; cpu-vit: a "
+        "ViT learnt from scratch; tiny, tiny-lite0: tests)",
     )
     p.add_argument("--fraction", type=float, default=1.0, help="share of each task's full episodes (default 1)")
     p.add_argument("--variants", metavar="A,B,C", help="scene variants to train on (default: all in the folder)")

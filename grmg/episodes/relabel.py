@@ -114,7 +114,10 @@ def _copy_with_meta(src: Path, out: BinaryIO, meta: EpisodeMeta) -> None:
                     )
                 elif isinstance(record, Message):
                     writer.add_message(
-                        channel_ids[record.channel_id], record.log_time, record.data, record.publish_time,
+                        channel_ids[record.channel_id],
+                        record.log_time,
+                        record.data,
+                        record.publish_time,
                         record.sequence,
                     )
                 elif isinstance(record, Metadata) and record.name != METADATA_NAME:

@@ -88,9 +88,7 @@ def _read_images(files: list[Path]) -> Iterator[np.ndarray]:
 
 def _open_video(path: Path) -> tuple[cv2.VideoCapture, float]:
     if path.suffix.lower() not in VIDEO_EXTENSIONS:
-        raise ValueError(
-            f"{path}: not a supported video ({', '.join(VIDEO_EXTENSIONS)}) or a folder of images"
-        )
+        raise ValueError(f"{path}: not a supported video ({', '.join(VIDEO_EXTENSIONS)}) or a folder of images")
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise ValueError(f"{path}: OpenCV cannot open this video (corrupt, or a codec it lacks)")

@@ -113,8 +113,13 @@ CONFIGS: dict[str, GoalGenConfig] = {
     ),
     "cpu": GoalGenConfig(**_NAMED),
     "gpu": GoalGenConfig(
-        image_size=128, block_out_channels=(64, 128, 256, 256), attention_levels=(1, 2, 3), layers_per_block=2,
-        attention_head_dim=32, norm_num_groups=32, **_NAMED,
+        image_size=128,
+        block_out_channels=(64, 128, 256, 256),
+        attention_levels=(1, 2, 3),
+        layers_per_block=2,
+        attention_head_dim=32,
+        norm_num_groups=32,
+        **_NAMED,
     ),
 }
 

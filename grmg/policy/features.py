@@ -59,7 +59,11 @@ class Jitter:
     def draw(cls, rng: np.random.Generator, shift: int = 6) -> Jitter:
         dy, dx = (int(v) for v in rng.integers(-shift, shift + 1, 2))
         return cls(
-            dy, dx, float(rng.uniform(-0.12, 0.12)), float(rng.uniform(0.75, 1.25)), float(rng.uniform(0.7, 1.3)),
+            dy,
+            dx,
+            float(rng.uniform(-0.12, 0.12)),
+            float(rng.uniform(0.75, 1.25)),
+            float(rng.uniform(0.7, 1.3)),
             float(rng.uniform(-0.04, 0.04)),
         )
 

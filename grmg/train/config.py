@@ -70,6 +70,7 @@ class TrainConfig(JsonConfig):
         """The device this process trains on. Under DDP (local_rank given) a cuda run uses the rank's own
         GPU whatever index `device` names, since torchrun gives every process the same arguments."""
         import torch  # here, not at the top: the CLI builds its flags from this module without torch
+
         if self.device == "auto":
             device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
         else:

@@ -48,8 +48,13 @@ def main() -> None:
         reading.append(f"Against the reference on {where}: {tables.versus_copy(rows)}")
     x.write(
         "Table II: goal images with and without progress",
-        [*sections, f"Paper (CALVIN): {paper}.\n", "## Reading\n", "\n".join(f"- {r}" for r in reading) + "\n",
-         "What limits it: " + x.goal_limits() + "\n"],
+        [
+            *sections,
+            f"Paper (CALVIN): {paper}.\n",
+            "## Reading\n",
+            "\n".join(f"- {r}" for r in reading) + "\n",
+            "What limits it: " + x.goal_limits() + "\n",
+        ],
         {"data": sizes, "paper_psnr_ssim": PAPER, "results": {"heldout": held, "D": on_d}},
     )
 

@@ -80,7 +80,9 @@ def parse_args(doc: str) -> argparse.Namespace:
     p.add_argument("--scale", choices=sorted(SCALES), default="tiny", help=SCALE_HELP + " (default tiny)")
     p.add_argument("--seeds", type=int, default=1, help="independent repetitions: new data, init and chains")
     p.add_argument(
-        "--work", type=Path, default=Path("experiments-work"),
+        "--work",
+        type=Path,
+        default=Path("experiments-work"),
         help="where data, runs and evals go (git-ignored; reused by later runs; default ./experiments-work)",
     )
     p.add_argument("--workers", type=int, default=1, help="chain evaluation processes (default 1)")
@@ -140,8 +142,14 @@ class Lab:
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}")
-        done = {"kind": kind, "label": label, "command": ["grmg", *argv], "out": str(out),
-                "wall_s": round(wall, 1), "resumed": resume}
+        done = {
+            "kind": kind,
+            "label": label,
+            "command": ["grmg", *argv],
+            "out": str(out),
+            "wall_s": round(wall, 1),
+            "resumed": resume,
+        }
         marker.write_text(json.dumps(done, indent=1))
         self.steps.append({**done, "reused": False, **final_loss(out)})
         print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
@@ -218,38 +226,94 @@ class Lab:
 
     def _train_flags(self, steps: int | None, seed: int) -> list[str]:
         s = self.scale
-        return ["--config", s.model, "--seed", str(seed), "--device", s.device, "--quiet",
-                *(["--steps", str(steps)] if steps else [])]
+        return [
+            "--config",
+            s.model,
+            "--seed",
+            str(seed),
+            "--device",
+            s.device,
+            "--quiet",
+            *(["--steps", str(steps)] if steps else []),
+        ]
 
     def goalgen(self, data: Path, seed: int, progress: bool = True) -> Path:
-        argv = ["train", "goalgen", "--data", str(data), *self._train_flags(self.scale.goalgen_steps, seed),
-                *([] if progress else ["--no-progress"])]
+        argv = [
+            "train",
+            "goalgen",
+            "--data",
+            str(data),
+            *self._train_flags(self.scale.goalgen_steps, seed),
+            *([] if progress else ["--no-progress"]),
+        ]
         out = self._named("runs", f"goalgen-{'progress' if progress else 'noprogress'}-s{seed}", argv)
         what = f"{'with' if progress else 'w/o'} progress, on {data.name.rsplit('-', 1)[0]}"
         self._step("train", f"goal generator ({what}) seed {seed}", out, [*argv, "--out", str(out)], resumable=True)
         return out
 
-    def policy(self, data: Path, seed: int, stage: str = "finetune", init: Path | None = None,
-               fraction: float = 1.0, text: bool = True, goal_image: bool = True) -> Path:
-        argv = ["train", "policy", "--data", str(data), "--stage", stage, "--fraction", str(fraction),
-                *self._train_flags(self.scale.policy_steps, seed),
-                *(["--init", str(init)] if init else []), *([] if text else ["--no-text"]),
-                *([] if goal_image else ["--no-goal-image"])]
+    def policy(
+        self,
+        data: Path,
+        seed: int,
+        stage: str = "finetune",
+        init: Path | None = None,
+        fraction: float = 1.0,
+        text: bool = True,
+        goal_image: bool = True,
+    ) -> Path:
+        argv = [
+            "train",
+            "policy",
+            "--data",
+            str(data),
+            "--stage",
+            stage,
+            "--fraction",
+            str(fraction),
+            *self._train_flags(self.scale.policy_steps, seed),
+            *(["--init", str(init)] if init else []),
+            *([] if text else ["--no-text"]),
+            *([] if goal_image else ["--no-goal-image"]),
+        ]
         out = self._named("runs", f"policy-{stage}-s{seed}", argv)
-        what = [stage, *([f"{fraction:.0%} of demos"] if fraction < 1 else []), *(["from pretrained"] if init else []),
-                *([] if text else ["no text"]), *([] if goal_image else ["no goal image"])]
+        what = [
+            stage,
+            *([f"{fraction:.0%} of demos"] if fraction < 1 else []),
+            *(["from pretrained"] if init else []),
+            *([] if text else ["no text"]),
+            *([] if goal_image else ["no goal image"]),
+        ]
         self._step("train", f"policy ({', '.join(what)}) seed {seed}", out, [*argv, "--out", str(out)], resumable=True)
         return out
 
     # -- evaluation ----------------------------------------------------------------------------
 
-    def chains(self, agent: str, seed: int, policy: Path | None = None, goalgen: Path | None = None,
-               instructions: Path | None = None, name: str = "") -> dict:
+    def chains(
+        self,
+        agent: str,
+        seed: int,
+        policy: Path | None = None,
+        goalgen: Path | None = None,
+        instructions: Path | None = None,
+        name: str = "",
+    ) -> dict:
         """A chain evaluation on D (`name`: the agent's row, for the step table). Every agent of one
         seed runs the same chains (same chain seeds)."""
         s = self.scale
-        argv = ["eval", "--agent", agent, "--variant", "D", "--chains", str(s.chains),
-                "--seed", str(900_000 + 1_000_000 * seed), "--workers", str(self.workers), "--quiet"]
+        argv = [
+            "eval",
+            "--agent",
+            agent,
+            "--variant",
+            "D",
+            "--chains",
+            str(s.chains),
+            "--seed",
+            str(900_000 + 1_000_000 * seed),
+            "--workers",
+            str(self.workers),
+            "--quiet",
+        ]
         if agent == "grmg":
             argv += ["--policy", str(policy), "--image-size", str(s.image_size), "--device", s.device]
             argv += ["--goalgen", str(goalgen)] if goalgen else []
@@ -266,11 +330,28 @@ class Lab:
         return {CEILING: self.chains("expert", seed, name=CEILING), FLOOR: self.chains("random", seed, name=FLOOR)}
 
     def goal_images(self, goalgen: Path, data: Path, split: str, seed: int, name: str = "") -> dict:
-        argv = ["eval", "--goal-images", "--goalgen", str(goalgen), "--data", str(data), "--split", split,
-                "--samples", str(self.scale.goal_samples), "--seed", str(seed), "--quiet"]
+        argv = [
+            "eval",
+            "--goal-images",
+            "--goalgen",
+            str(goalgen),
+            "--data",
+            str(data),
+            "--split",
+            split,
+            "--samples",
+            str(self.scale.goal_samples),
+            "--seed",
+            str(seed),
+            "--quiet",
+        ]
         out = self._named("evals", f"goals-s{seed}", argv).with_suffix(".json")
-        self._step("eval", f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}", out,
-                   [*argv, "--out", str(out)])
+        self._step(
+            "eval",
+            f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}",
+            out,
+            [*argv, "--out", str(out)],
+        )
         return json.loads(out.read_text())
 
     def copy_current(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
@@ -282,28 +363,40 @@ class Lab:
     def goal_limits(self) -> str:
         """What limits a goal-image comparison at this scale, for the report."""
         s = self.scale
-        return (GOAL_LIMITS.format(n=s.goal_samples, seeds=len(self.seeds), px=MODEL_PX[s.model]) + " "
-                + LIMITS[self.scale_name])
+        return (
+            GOAL_LIMITS.format(n=s.goal_samples, seeds=len(self.seeds), px=MODEL_PX[s.model])
+            + " "
+            + LIMITS[self.scale_name]
+        )
 
     # -- the report ----------------------------------------------------------------------------
 
     def settings(self) -> dict:
         return {
-            "scale": self.scale_name, **dataclasses.asdict(self.scale), "seeds": self.seeds,
-            "work": str(self.work), "workers": self.workers, "omp_num_threads": 1,
-            "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)", "python": platform.python_version(),
+            "scale": self.scale_name,
+            **dataclasses.asdict(self.scale),
+            "seeds": self.seeds,
+            "work": str(self.work),
+            "workers": self.workers,
+            "omp_num_threads": 1,
+            "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)",
+            "python": platform.python_version(),
         }
 
     def reading(self, rows: dict[str, list[dict]], expected: list[str], whose: str = "the paper's order") -> str:
         """The paragraph under a chain table at this experiment's scale, seeds and chain count."""
         return chain_reading(rows, expected, self.scale.chains, len(self.seeds), self.scale_name, whose)
 
-    def write_chains(self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict,
-                     note: str = "") -> None:
+    def write_chains(
+        self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict, note: str = ""
+    ) -> None:
         """A chain experiment's report: the table with the paper's numbers, its reading, the settings."""
         reading = self.reading(rows, list(paper))
-        self.write(title, [chain_table(rows, paper), "## Reading\n", reading, *([note] if note else [])],
-                   {**data, "paper_avg_len": paper, "results": rows})
+        self.write(
+            title,
+            [chain_table(rows, paper), "## Reading\n", reading, *([note] if note else [])],
+            {**data, "paper_avg_len": paper, "results": rows},
+        )
 
     def write(self, title: str, sections: list[str], data: dict) -> None:
         """Print and save results/experiments/<name>.md and .json with the settings, every step's
@@ -312,21 +405,34 @@ class Lab:
         fresh = sum(st["wall_s"] for st in self.steps if not st["reused"])
         recorded = sum(st["wall_s"] for st in self.steps)
         s = self.scale
-        md = [f"# {title}\n", *sections, "## Settings\n",
-              f"Scale `{self.scale_name}`: {s.model} models, {s.image_size} px cameras, seeds {self.seeds}, "
-              f"{s.chains} chains of 5 on D per agent and seed, goal generator "
-              f"{s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps, "
-              f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
-              "on 2 shared cores, one of them busy with another job.\n",
-              *data_lines(data.get("data", {})),
-              f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
-              f"{fresh / 60:.1f} min of it new; the rest reused from the work folder: an earlier run or another "
-              "experiment's identical step, its time as first measured).\n",
-              markdown_table("Steps", ["step", "wall s", "reused", "training loss (first -> last logged)"],
-                             [[st["label"], f"{st['wall_s']:.0f}", "yes" if st["reused"] else "",
-                               f"{st['first_loss']} -> {st['final_loss']}" if "final_loss" in st else ""]
-                              for st in self.steps]).replace("# Steps", "### Steps"),
-              "Every command is in the JSON (`steps`).\n"]
+        md = [
+            f"# {title}\n",
+            *sections,
+            "## Settings\n",
+            f"Scale `{self.scale_name}`: {s.model} models, {s.image_size} px cameras, seeds {self.seeds}, "
+            f"{s.chains} chains of 5 on D per agent and seed, goal generator "
+            f"{s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps, "
+            f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
+            "on 2 shared cores, one of them busy with another job.\n",
+            *data_lines(data.get("data", {})),
+            f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
+            f"{fresh / 60:.1f} min of it new; the rest reused from the work folder: an earlier run or another "
+            "experiment's identical step, its time as first measured).\n",
+            markdown_table(
+                "Steps",
+                ["step", "wall s", "reused", "training loss (first -> last logged)"],
+                [
+                    [
+                        st["label"],
+                        f"{st['wall_s']:.0f}",
+                        "yes" if st["reused"] else "",
+                        f"{st['first_loss']} -> {st['final_loss']}" if "final_loss" in st else "",
+                    ]
+                    for st in self.steps
+                ],
+            ).replace("# Steps", "### Steps"),
+            "Every command is in the JSON (`steps`).\n",
+        ]
         text = "\n".join(md)
         print(text)
         RESULTS.mkdir(parents=True, exist_ok=True)

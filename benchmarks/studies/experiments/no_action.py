@@ -57,8 +57,11 @@ def main() -> None:
                 chains[where][label].append(report)
     sections, reading = [], []
     for where in goals:
-        sections.append(tables.markdown_table(f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"],
-                                           tables.goal_rows(goals[where])).replace("# ", "## ", 1))
+        sections.append(
+            tables.markdown_table(
+                f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"], tables.goal_rows(goals[where])
+            ).replace("# ", "## ", 1)
+        )
         sections.append(tables.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):
             values = {
@@ -72,12 +75,18 @@ def main() -> None:
         reading.append(f"- Chains, {where}: {first}")
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",
-        [*sections, "The paper reports no number for this comparison on CALVIN (it has no action-free data); "
-         "its claim is the direction: action-free data helps the goal generator generalise.\n",
-         "## Reading\n", "\n".join(reading) + "\n",
-         "What limits it: " + x.goal_limits() + " The hand episodes show the same tasks in the same scenes from a body "
-         "that looks different (a gripper with no arm), so with this little data they may as easily blur what "
-         "the arm looks like as help the generator generalise.\n"],
+        [
+            *sections,
+            "The paper reports no number for this comparison on CALVIN (it has no action-free data); "
+            "its claim is the direction: action-free data helps the goal generator generalise.\n",
+            "## Reading\n",
+            "\n".join(reading) + "\n",
+            "What limits it: "
+            + x.goal_limits()
+            + " The hand episodes show the same tasks in the same scenes from a body "
+            "that looks different (a gripper with no arm), so with this little data they may as easily blur what "
+            "the arm looks like as help the generator generalise.\n",
+        ],
         {"data": sizes, "unseen_instructions": unseen, "results": {"goal_images": goals, "chains": chains}},
     )
 

@@ -48,9 +48,14 @@ def main() -> None:
             rows[label].append(report)
     title = "Table I (bottom): 10% of the fully-annotated data, with and without play pretraining"
     fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items())
-    x.write_chains(title, rows, PAPER, {"data": sizes, "final_policy_loss": losses},
-                   note=f"Last logged training loss of each policy per seed (its fit to its own training data, "
-                   f"not a held-out score; lower is better): {fit}.\n")
+    x.write_chains(
+        title,
+        rows,
+        PAPER,
+        {"data": sizes, "final_policy_loss": losses},
+        note=f"Last logged training loss of each policy per seed (its fit to its own training data, "
+        f"not a held-out score; lower is better): {fit}.\n",
+    )
 
 
 if __name__ == "__main__":

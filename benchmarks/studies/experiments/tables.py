@@ -50,8 +50,9 @@ def chain_rows(rows: dict[str, list[dict]], paper: dict[str, float | None]) -> l
         m, sd = mean_sd([r["avg_len"] for r in reports])
         spread = sd if len(reports) > 1 else chain_se(reports[0])
         ref = paper.get(label)
-        out.append([label, *[f"{100 * x:.0f}%" for x in rates], f"{m:.2f} ± {spread:.2f}",
-                    "" if ref is None else f"{ref:.2f}"])
+        out.append(
+            [label, *[f"{100 * x:.0f}%" for x in rates], f"{m:.2f} ± {spread:.2f}", "" if ref is None else f"{ref:.2f}"]
+        )
     return out
 
 
@@ -95,23 +96,29 @@ COPY = "copy the current frame (reference)"
 def paired(rows: dict[str, list[dict]], a: str, b: str) -> str:
     """Per-seed differences a - b in PSNR and SSIM: both were scored on the same frames of a seed, so
     these say more than the spread of either row, which also carries how the seeds' data differ."""
+
     def diffs(metric: str, fmt: str) -> str:
         pairs = zip(rows[a], rows[b], strict=True)
         return ", ".join(fmt.format(full_frame(x)[metric] - full_frame(y)[metric]) for x, y in pairs)
+
     return f"per seed, {a} minus {b}: PSNR {diffs('psnr', '{:+.2f}')} dB, SSIM {diffs('ssim', '{:+.3f}')}"
 
 
 def versus_copy(rows: dict[str, list[dict]]) -> str:
     """How each generator's PSNR and SSIM compare with copying the current frame (the `COPY` row)."""
+
     def mean(label: str, metric: str) -> float:
         return statistics.fmean(full_frame(e)[metric] for e in rows[label])
 
     parts = []
     for label in (k for k in rows if k != COPY):
         above = [m.upper() for m in ("psnr", "ssim") if mean(label, m) > mean(COPY, m)]
-        parts.append(f"{label} beats copying the current frame on {' and '.join(above)}" if above
-                     else f"{label} does not beat copying the current frame (PSNR {mean(label, 'psnr'):.2f} vs "
-                     f"{mean(COPY, 'psnr'):.2f} dB, SSIM {mean(label, 'ssim'):.3f} vs {mean(COPY, 'ssim'):.3f})")
+        parts.append(
+            f"{label} beats copying the current frame on {' and '.join(above)}"
+            if above
+            else f"{label} does not beat copying the current frame (PSNR {mean(label, 'psnr'):.2f} vs "
+            f"{mean(COPY, 'psnr'):.2f} dB, SSIM {mean(label, 'ssim'):.3f} vs {mean(COPY, 'ssim'):.3f})"
+        )
     return "; ".join(parts) + "."
 
 
@@ -156,8 +163,14 @@ def _solved(reports: list[dict]) -> dict[str, tuple[int, int]]:
     return {task: (s, a) for task, (s, a) in total.items() if s}
 
 
-def chain_reading(rows: dict[str, list[dict]], expected: list[str], chains: int, seeds: int, scale: str,
-                  whose: str = "the paper's order") -> str:
+def chain_reading(
+    rows: dict[str, list[dict]],
+    expected: list[str],
+    chains: int,
+    seeds: int,
+    scale: str,
+    whose: str = "the paper's order",
+) -> str:
     """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds;
     `chains` per agent and seed, `seeds` seeds, `scale` the preset's name."""
     means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
@@ -165,18 +178,27 @@ def chain_reading(rows: dict[str, list[dict]], expected: list[str], chains: int,
     n = chains * seeds
     solved = "; ".join(
         f"{k}: " + ", ".join(f"{task} {s}/{a}" for task, (s, a) in sorted(tasks.items()))
-        for k in expected if (tasks := _solved(rows[k]))
+        for k in expected
+        if (tasks := _solved(rows[k]))
     )
     solved = f" Subtasks the learnt agents solved (successes/attempts over all seeds): {solved}." if solved else ""
-    none = "" if any(means.values()) else (
-        f" No learnt agent completed a single subtask in its {n} chains; a first-task success rate as high as "
-        f"{1 - 0.05 ** (1 / n):.0%} would still give that with 5% probability."
+    none = (
+        ""
+        if any(means.values())
+        else (
+            f" No learnt agent completed a single subtask in its {n} chains; a first-task success rate as high as "
+            f"{1 - 0.05 ** (1 / n):.0%} would still give that with 5% probability."
+        )
     )
     bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
     return (
         f"{ordering(means, expected, whose=whose)} {chains} chains per agent and seed, {seeds} seed(s)"
-        + (f": the standard error of one average length is up to {se:.2f}, so gaps below about {2 * se:.2f} "
-           "are within chance." if se else ".")
+        + (
+            f": the standard error of one average length is up to {se:.2f}, so gaps below about {2 * se:.2f} "
+            "are within chance."
+            if se
+            else "."
+        )
         + " On the same chains the scripted expert reaches "
         f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n\n"
         f"What limits it: {LIMITS[scale]} Chain success at the random floor says how small the run "
