@@ -67,6 +67,21 @@ def summarise(results: list[ChainResult]) -> tuple[list[float], float, dict[str,
     return rates, float(lengths.mean()) if len(results) else 0.0, per_task
 
 
+def run_settings(
+    config: EnvConfig, seed: int, max_steps: int, instructions: dict | None, workers: int, tasks: list[str] | None
+) -> dict:
+    """What a report records about how it was run (chains and single tasks alike)."""
+    return {
+        "seed": seed,
+        "max_steps": max_steps,
+        "control_hz": config.control_hz,
+        "image_size": config.image_size if config.render else None,
+        "instructions": instructions,
+        "workers": workers,
+        "tasks": tasks,
+    }
+
+
 def agent_name(make_agent: Callable[[int], Agent]) -> str:
     """An agent class's or factory's ``name`` (the report's), without building an agent."""
     return str(getattr(make_agent, "name", getattr(make_agent, "__name__", "agent")))
@@ -106,13 +121,5 @@ def evaluate(
     bar.close()
     results.sort(key=lambda r: r.seed)
     rates, avg_len, per_task = summarise(results)
-    settings = {
-        "seed": seed,
-        "max_steps": max_steps,
-        "control_hz": config.control_hz,
-        "image_size": config.image_size if config.render else None,
-        "instructions": instructions,
-        "workers": workers,
-        "tasks": tasks,
-    }
+    settings = run_settings(config, seed, max_steps, instructions, workers, tasks)
     return EvalReport(name, variant, chains, rates, avg_len, per_task, settings, time.perf_counter() - started, results)

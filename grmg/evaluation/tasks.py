@@ -20,7 +20,7 @@ from functools import partial
 import numpy as np
 from tqdm import tqdm
 
-from grmg.evaluation.chains import agent_name
+from grmg.evaluation.chains import agent_name, run_settings
 from grmg.evaluation.parallel import run_jobs
 from grmg.sim.demos import SetupFailed, prepare
 from grmg.sim.env import EnvConfig, TabletopEnv
@@ -125,13 +125,5 @@ def evaluate_tasks(
         wins = sum(a.success for a in mine)
         per_task[name] = {"attempts": len(mine), "successes": wins, "rate": wins / len(mine)}
     mean = float(np.mean([v["rate"] for v in per_task.values()]))
-    settings = {
-        "seed": seed,
-        "max_steps": max_steps,
-        "control_hz": config.control_hz,
-        "image_size": config.image_size if config.render else None,
-        "instructions": instructions,
-        "workers": workers,
-        "tasks": names,
-    }
+    settings = run_settings(config, seed, max_steps, instructions, workers, names)
     return TaskReport(agent, variant, resets, per_task, mean, settings, time.perf_counter() - started, attempts)

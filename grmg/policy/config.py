@@ -137,52 +137,32 @@ class PolicyConfig(JsonConfig):
         return dataclasses.replace(self, **changes)
 
 
+_TINY = PolicyConfig(
+    image_size=16,
+    history=3,
+    chunk=2,
+    d_model=32,
+    layers=2,
+    heads=2,
+    patch=8,
+    enc_dim=16,
+    enc_layers=1,
+    enc_heads=2,
+    resampler_tokens=2,
+    obs_tokens=1,
+    latent=8,
+    cvae_dim=16,
+    aux_heads=2,
+    dec_patch=8,
+    dec_dim=16,
+    shift_augment=0,
+)
+
 CONFIGS: dict[str, PolicyConfig] = {
-    "tiny": PolicyConfig(
-        image_size=16,
-        history=3,
-        chunk=2,
-        d_model=32,
-        layers=2,
-        heads=2,
-        patch=8,
-        enc_dim=16,
-        enc_layers=1,
-        enc_heads=2,
-        resampler_tokens=2,
-        obs_tokens=1,
-        latent=8,
-        cvae_dim=16,
-        aux_heads=2,
-        dec_patch=8,
-        dec_dim=16,
-        shift_augment=0,
-    ),
-    # The ViT of "cpu-vit" trained from scratch, with the frozen backbone instead (tests).
-    "tiny-lite0": PolicyConfig(
-        image_size=16,
-        history=3,
-        chunk=2,
-        d_model=32,
-        layers=2,
-        heads=2,
-        patch=8,
-        enc_dim=16,
-        enc_layers=1,
-        enc_heads=2,
-        resampler_tokens=2,
-        obs_tokens=1,
-        latent=8,
-        cvae_dim=16,
-        aux_heads=2,
-        dec_patch=8,
-        dec_dim=16,
-        shift_augment=0,
-        backbone="efficientnet-lite0",
-        absolute_state=True,
-        static_size=32,
-        wrist_size=16,
-        goal_size=32,
+    "tiny": _TINY,
+    # The tiny ViT's sizes with the frozen backbone instead (tests of the backbone path).
+    "tiny-lite0": _TINY.with_(
+        backbone="efficientnet-lite0", absolute_state=True, static_size=32, wrist_size=16, goal_size=32
     ),
     # The shipped size: frozen ImageNet features, so the CPU trains only the resampler, trunk and heads.
     "cpu": PolicyConfig(
