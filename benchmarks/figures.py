@@ -104,6 +104,22 @@ def teleop_loop(d: dict) -> list[Figure]:
     return out
 
 
+def workbench_load(d: dict) -> list[Figure]:
+    out = []
+    browser = " (one headless Chromium)" if d["settings"]["browser"] else ""
+    tabs = f"{d['settings']['tabs']} tabs watching{browser}"
+    for r in d["recordings"]:
+        what = f"workbench, {r['name']} recording of {r['seconds']:.0f} s, {tabs}"
+        out += [
+            Figure(f"{what}: control loop rate", r["rate"]["rate_hz"], "Hz"),
+            Figure(f"{what}: slowest 10 s of the control loop", r["rate"]["window_min_hz"], "Hz"),
+            Figure(f"{what}: frames saved minus control steps run", r["frames_minus_steps"], "frames"),
+            Figure(f"{what}: server memory growth", r["rss"]["growth_mb"], "MB"),
+            Figure(f"{what}: peak memory of verifying the file", r["verify"]["peak_rss_mb"], "MB"),
+        ]
+    return out
+
+
 def text_encoder(d: dict) -> list[Figure]:
     out = [Figure("MiniLM first call (import, load, encode one)", d["first_call_ms"], "ms")]
     for r in d["rows"]:

@@ -56,6 +56,7 @@ BENCHES = (
     Bench("dataset_speed", quick=True),
     Bench("folder_speed", quick=False),
     Bench("teleop_loop", quick=True),
+    Bench("workbench_load", quick=True),
     Bench("text_encoder", quick=True),
     Bench("goalgen_speed", quick=True),
     Bench("policy_speed", quick=True),

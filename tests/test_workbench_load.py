@@ -1,4 +1,4 @@
-"""benchmarks/workbench_load.py at small scale: two scripted tabs watch while a third drags the arm
+"""benchmarks/speed/workbench_load.py at small scale: two scripted tabs watch while a third drags the arm
 and records for 20 s. Asserted: one frame per control step (as many frames as steps ran while
 recording, each frame the state the previous step ended in) and a saved episode that verifies.
 The benchmark's rates and memory figures are reported by the script, never asserted here."""
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks" / "speed"))
 
 from workbench_load import LoadRun, LoadSettings, loop_rate, rss_trend
 
@@ -23,7 +23,8 @@ def test_every_control_step_is_one_frame_of_a_verified_episode_while_tabs_watch(
     result = LoadRun(LoadSettings(tabs=2, watch_s=20.0, long_s=0.0, rss_every_s=2.0), tmp_path).run()
     (recording,) = result.recordings
     assert recording.recorded_steps > 20  # the loop ran throughout (about 200 steps at 10 Hz)
-    assert recording.frames == recording.recorded_steps and recording.states_match
+    assert recording.frames == recording.recorded_steps and recording.frames_minus_steps == 0
+    assert recording.states_match
     assert recording.verify["error"] == "" and recording.verify["frames"] == recording.frames
     episode = read_episode(recording.path, decode_images=False)
     assert len(episode) == recording.frames and episode.meta.source == "teleop" and not episode.meta.interrupted

@@ -1,7 +1,7 @@
 """The workbench under load: several tabs watching while one drags the arm and records, for minutes.
 
-    MUJOCO_GL=egl python benchmarks/workbench_load.py [--tabs 5] [--browser] [--watch-s 300] [--long-s 600]
-                                                      [--out benchmarks/results/workbench_load]
+    MUJOCO_GL=egl python benchmarks/speed/workbench_load.py [--tabs 5] [--browser] [--watch-s 300] [--long-s 600]
+                                                            [--quick] [--out benchmarks/results/workbench_load]
 
 The real workbench (viser server, MuJoCo, mink, the episode writer; nothing stubbed) on a free
 port. One scripted tab (viser's websocket protocol, tests/wsclient.py) connects first, so it holds
@@ -48,10 +48,12 @@ from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the scripted tab and headless Chromium
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))  # the scripted tab and headless Chromium
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's grmg and workbench, not an installed one
 
 import numpy as np
-from report import add_out_option, markdown_table, save, settings
+from report import add_out_option, markdown_table, parse_args, save, settings
 from wsclient import ScriptedTab
 
 from workbench.app import Workbench
@@ -59,6 +61,7 @@ from workbench.config import WorkbenchConfig
 from workbench.recording import SavedEpisode
 from workbench.session import StepEvent
 
+ROOT = Path(__file__).resolve().parents[2]
 RATE_TOLERANCE = 0.05  # the loop must hold the control rate within 5 %
 WINDOW_S = 10.0
 # Run in a fresh process: `grmg data verify`'s check of one file, the states (EE positions) the file
@@ -170,7 +173,7 @@ def rss_trend(samples: list[tuple[float, float]]) -> dict[str, float]:
 def verify_in_subprocess(path: Path) -> dict[str, Any]:
     """The saved file read and decoded completely (``full_entry``, what `grmg data verify` does)
     in a fresh process, so its peak memory is its own."""
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1]))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, "-c", VERIFY, str(path)], capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise RuntimeError(f"verifying {path} failed: {done.stderr[-2000:]}")
@@ -184,6 +187,7 @@ class RecordingResult:
     path: str
     frames: int  # in the saved episode
     recorded_steps: int  # control steps that ran while it recorded
+    frames_minus_steps: int  # 0 when every control step is exactly one frame
     states_match: bool  # frame k+1 shows the state control step k ended in, for every k
     verify: dict[str, Any]
     rate: dict[str, float]
@@ -291,6 +295,7 @@ class LoadRun:
                 path=str(saved.path),
                 frames=saved.frames,
                 recorded_steps=len(recorded),
+                frames_minus_steps=saved.frames - len(recorded),
                 states_match=matches,
                 verify=verified,
                 rate=loop_rate([self.steps.started[i] for i in recorded], self.bench.config.control_hz),
@@ -362,7 +367,7 @@ def main() -> None:
     parser.add_argument("--long-s", type=float, default=600.0, help="second recording, in seconds (default 600)")
     parser.add_argument("--rss-every", type=float, default=5.0, help="seconds between RSS samples (default 5)")
     add_out_option(parser, None)
-    args = parser.parse_args()
+    args = parse_args(parser, quick={"watch_s": 60.0, "long_s": 60.0})
     load = LoadSettings(args.tabs, args.browser, args.watch_s, args.long_s, args.rss_every)
     with tempfile.TemporaryDirectory() as folder:
         result = LoadRun(load, Path(folder)).run()
