@@ -1,7 +1,7 @@
 """Reading the headline figures out of each benchmark script's JSON result.
 
-One function per script, named after it: it takes the script's JSON (as ``--out`` wrote it) and
-returns the figures the issues asked for, in the order the report lists them. A figure measured
+One function per script of benchmarks/speed/, named after it: it takes the script's JSON (as ``--out``
+wrote it) and returns its headline figures, in the order the report lists them. A figure measured
 against a baseline in the same run (fast vs default rendering, cache vs none, ...) carries the
 baseline's value and the speed-up, both from the JSON: nothing here computes a figure of its own
 beyond that division. A missing key raises KeyError, which run_all reports against the script.
@@ -101,6 +101,22 @@ def teleop_loop(d: dict) -> list[Figure]:
                 out.append(Figure(name, value, unit))
             else:
                 out.append(compared(name, value, unit, base_name, base[key]))
+    return out
+
+
+def workbench_load(d: dict) -> list[Figure]:
+    out = []
+    browser = " (one headless Chromium)" if d["settings"]["browser"] else ""
+    tabs = f"{d['settings']['tabs']} tabs watching{browser}"
+    for r in d["recordings"]:
+        what = f"workbench, {r['name']} recording of {r['seconds']:.0f} s, {tabs}"
+        out += [
+            Figure(f"{what}: control loop rate", r["rate"]["rate_hz"], "Hz"),
+            Figure(f"{what}: slowest 10 s of the control loop", r["rate"]["window_min_hz"], "Hz"),
+            Figure(f"{what}: frames saved minus control steps run", r["frames_minus_steps"], "frames"),
+            Figure(f"{what}: server memory growth", r["rss"]["growth_mb"], "MB"),
+            Figure(f"{what}: peak memory of verifying the file", r["verify"]["peak_rss_mb"], "MB"),
+        ]
     return out
 
 

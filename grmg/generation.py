@@ -4,7 +4,12 @@ Each expert episode is one task from a random reset (``grmg.sim.demos.demonstrat
 tasks that make it feasible (stacking before unstacking, opening the drawer before placing) run
 first and are *not* recorded, so an episode always shows exactly the task its instruction names.
 A play episode is the expert chaining several random feasible tasks (``grmg.sim.play.play``) with
-no instruction. Recorded frames are the observation before each action, with the action taken from
+no instruction. A *chain* episode set (``chains=True``) is what the evaluation asks of an agent:
+from a reset the expert does a CALVIN-style chain of feasible tasks (``sample_chain``), and each
+task is written as its own labelled episode (source ``play``) that starts where the previous one
+ended, so training sees the mid-chain start states that evaluation chains reach.
+
+Recorded frames are the observation before each action, with the action taken from
 it, plus one last frame: the state that the success predicate accepted, with a hold-still action
 (zero deltas, the gripper as last commanded), so the goal state is in the episode.
 
@@ -16,10 +21,16 @@ expert style, phrasing) derives from ``--seed``, ``i`` and the attempt number on
 and ``created``). An attempt whose setup is infeasible or whose demonstration fails is not written
 (failures are, with ``keep_failures``) and the next seed is tried.
 
+Generating into a folder that already holds episodes of the same ``--seed`` (a second run, or one
+that continues an interrupted run or asks for more episodes) does not write them twice: an episode
+whose (seed, task, variant, annotation, embodiment, source) is already in the folder is skipped
+before it is simulated (counted in ``GenerateReport.skipped``). The key is counted, not just looked
+up, because one chain may do the same task twice from the same seed.
+
 An exception or Ctrl-C while an episode is being written discards that episode's partial file: a
 generated episode is reproducible from its seed, so a truncated copy has no value. Only a kill
 that leaves no chance to clean up leaves a partial, which the recordings folder's recovery handles.
-No torch here (DESIGN.md arrows).
+No torch here (docs/architecture.md, "Layers").
 """
 
 from __future__ import annotations
@@ -27,19 +38,21 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from grmg.episodes import EpisodeMeta, EpisodeWriter, new_episode_id
+from grmg.episodes import EpisodeMeta, EpisodeWriter, list_episodes, new_episode_id
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.sim.demos import SetupFailed, demonstrate
 from grmg.sim.env import EnvConfig, Observation, TabletopEnv
+from grmg.sim.expert import ExpertAgent
 from grmg.sim.play import play
-from grmg.sim.runner import DEFAULT_MAX_STEPS
-from grmg.sim.tasks import TASKS
+from grmg.sim.runner import DEFAULT_MAX_STEPS, run_subtask
+from grmg.sim.tasks import TASKS, facts_from_world, sample_chain
 from grmg.sim.variants import TRAIN_VARIANTS, VARIANTS
 
 ATTEMPTS_PER_EPISODE = 20  # seeds tried for one episode before giving up on its task and variant
@@ -60,6 +73,8 @@ class GenerateConfig:
     annotation: str | None = None  # None: no_action for the hand, no_text for play, full otherwise
     play: bool = False
     play_tasks: int = 6  # tasks chained in one play episode
+    chains: bool = False  # each episode index is a chain of ``chain_length`` tasks, one episode per task
+    chain_length: int = 5
     embodiment: str = "arm"
     seed: int = 0
     image_size: int = 128
@@ -84,6 +99,12 @@ class GenerateConfig:
         if self.embodiment not in EMBODIMENT_ANNOTATIONS:
             choices = ", ".join(EMBODIMENT_ANNOTATIONS)
             raise ValueError(f"unknown embodiment {self.embodiment!r}; choose one of {choices}")
+        if self.chains and (self.play or self.embodiment == "hand"):
+            raise ValueError("--chains records labelled arm episodes: it does not combine with --play or the hand")
+        if self.chains and self.chain_length < 1:
+            raise ValueError(f"--chain-length must be at least 1; got {self.chain_length}")
+        if self.chains and self.tasks != tuple(TASKS):
+            raise ValueError("--tasks does not apply to --chains: chains draw whatever tasks are feasible")
         if self.play and self.embodiment == "hand":
             raise ValueError("--play records no text and the hand records no actions: an episode with neither")
         annotation = self.annotation or ("no_text" if self.play else EMBODIMENT_ANNOTATIONS[self.embodiment][0])
@@ -108,7 +129,7 @@ class EpisodePlan:
     """What episode ``index`` is, before it is simulated."""
 
     index: int
-    task: str  # "" for play
+    task: str  # "" for play and for chains (their tasks are drawn while simulating)
     variant: str
     seed: int
 
@@ -120,7 +141,7 @@ def episode_seed(base: int, index: int, attempt: int) -> int:
 
 def plan_episode(config: GenerateConfig, index: int, attempt: int = 0) -> EpisodePlan:
     seed = episode_seed(config.seed, index, attempt)
-    if config.play:
+    if config.play or config.chains:
         return EpisodePlan(index, "", config.variants[index % len(config.variants)], seed)
     n = len(config.tasks)
     variant = config.variants[(index % n + index // n) % len(config.variants)]
@@ -140,8 +161,10 @@ class Timing:
 class GenerateReport:
     episodes: int = 0
     frames: int = 0
+    done: int = 0  # episode indices finished: episodes, or chains with ``chains``
     failures_discarded: int = 0  # demonstrations that failed and were not written
     setups_infeasible: int = 0  # attempts skipped because the task could not be set up
+    skipped: int = 0  # episodes already in the folder (same seed, task, variant, ...), not written again
     wall_s: float = 0.0
     timing: Timing = field(default_factory=Timing)
     paths: list[Path] = field(default_factory=list)
@@ -149,6 +172,29 @@ class GenerateReport:
     @property
     def frames_per_s(self) -> float:
         return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+
+EpisodeKey = tuple[int | None, str, str, str, str, str]
+
+
+def episode_key(meta: EpisodeMeta) -> EpisodeKey:
+    """What makes a generated episode the same as another: everything its simulation depends on."""
+    return (meta.seed, meta.task, meta.variant, meta.annotation, meta.embodiment, meta.source)
+
+
+class _Existing:
+    """The keys of the episodes a folder held when generation started; `take` consumes one."""
+
+    def __init__(self, folder: Path) -> None:
+        entries = list_episodes(folder, recover=False) if folder.is_dir() else []
+        self.keys = Counter(episode_key(e.meta) for e in entries if e.meta is not None)
+
+    def take(self, meta: EpisodeMeta) -> bool:
+        key = episode_key(meta)
+        if self.keys[key] <= 0:
+            return False
+        self.keys[key] -= 1
+        return True
 
 
 class _Recorder:
@@ -177,17 +223,18 @@ class _Recorder:
         self.last_gripper = float(action[6])
 
 
-def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan) -> EpisodeMeta:
+def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, position: int = 0) -> EpisodeMeta:
+    """``position``: the task's place in its chain, which picks a different phrasing per task."""
     if config.play or config.annotation == "no_text":
         instruction = ""
     else:
         phrasings = TASKS[plan.task].instructions
-        instruction = phrasings[plan.seed % len(phrasings)]
+        instruction = phrasings[(plan.seed + position) % len(phrasings)]
     return EpisodeMeta(
         id=new_episode_id(),
         annotation=config.annotation or "",
         embodiment=config.embodiment,
-        source="play" if config.play else "expert",
+        source="play" if config.play or config.chains else "expert",
         control_hz=env.config.control_hz,
         instruction=instruction,
         task=plan.task,
@@ -196,9 +243,15 @@ def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan) -> Episod
     )
 
 
-def _record(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport) -> bool:
-    """Simulate and write one attempt; True when an episode was written."""
-    writer = EpisodeWriter(config.out, _meta(config, env, plan))
+def _record(
+    config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport, existing: _Existing
+) -> bool:
+    """Simulate and write one attempt; True when an episode was written or is already in the folder."""
+    meta = _meta(config, env, plan)
+    if existing.take(meta):
+        report.skipped += 1
+        return True
+    writer = EpisodeWriter(config.out, meta)
     try:
         recorder = _Recorder(env, writer, report.timing)
         if config.play:
@@ -230,11 +283,52 @@ def _record(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report:
         raise
 
 
+def _record_chain(
+    config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport, existing: _Existing
+) -> bool:
+    """One chain from a reset, each successful task written as its own episode; the chain stops
+    at the first failed task (that attempt is discarded). A task already in the folder is acted out
+    without recording, to reach the next one's start. True when at least one episode was written or
+    found already there."""
+    env.reset(plan.seed)
+    chain = sample_chain(facts_from_world(env.world_state()), np.random.default_rng(plan.seed), config.chain_length)
+    agent = ExpertAgent(plan.seed)
+    done = 0
+    for position, task in enumerate(chain):
+        meta = _meta(config, env, dataclasses.replace(plan, task=task.name), position)
+        if existing.take(meta):
+            if not run_subtask(env, agent, task, max_steps=config.max_steps).success:
+                break  # recorded by a run that allowed more steps (--max-steps): the chain ends here now
+            report.skipped += 1
+            done += 1
+            continue
+        writer = EpisodeWriter(config.out, meta)
+        try:
+            recorder = _Recorder(env, writer, report.timing)
+            result = run_subtask(env, agent, task, max_steps=config.max_steps, on_step=recorder)
+            if not result.success:
+                writer.discard()
+                report.failures_discarded += 1
+                break
+            recorder.finish()
+            report.paths.append(writer.save(success=True))
+        except BaseException:
+            with contextlib.suppress(RuntimeError):
+                writer.discard()
+            writer.partial_path.unlink(missing_ok=True)
+            raise
+        report.frames += writer.frames
+        report.episodes += 1
+        done += 1
+    return done > 0
+
+
 def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None] | None = None) -> GenerateReport:
     """Write ``config.episodes`` episodes into ``config.out``; ``on_episode`` is called after each
     one (progress bars). Raises GenerationError when an episode finds no usable seed."""
     config = config.resolved()
     report = GenerateReport()
+    existing = _Existing(Path(config.out))
     envs: dict[str, TabletopEnv] = {}
     started = time.perf_counter()
     try:
@@ -244,13 +338,15 @@ def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None
                 if plan.variant not in envs:
                     env_config = EnvConfig(plan.variant, config.image_size, render=False, embodiment=config.embodiment)
                     envs[plan.variant] = TabletopEnv(env_config)
-                if _record(config, envs[plan.variant], plan, report):
+                record = _record_chain if config.chains else _record
+                if record(config, envs[plan.variant], plan, report, existing):
                     break
             else:
                 raise GenerationError(
                     f"episode {index}: {plan.task or 'play'} on variant {plan.variant} ({config.embodiment}) "
                     f"gave no usable demonstration in {ATTEMPTS_PER_EPISODE} seeds"
                 )
+            report.done = index + 1
             report.wall_s = time.perf_counter() - started
             if on_episode is not None:
                 on_episode(report)
@@ -259,3 +355,28 @@ def generate(config: GenerateConfig, on_episode: Callable[[GenerateReport], None
         for env in envs.values():
             env.close()
     return report
+
+
+PUSH_TASKS = tuple(t for t in TASKS if t.startswith("push_"))
+PLACE_TASKS = tuple(t for t in TASKS if t.startswith("place_"))
+
+
+def policy_recipe(out: Path, seed: int = 1000, image_size: int = 128, scale: float = 1.0) -> list[GenerateConfig]:
+    """The shipped policy's training set, at least ~100 demonstrations of every task over A-C: 50
+    per task from fresh resets, ~210 evaluation-style chains (~50 more per task, starting where the
+    previous task ended, mostly the articulated tasks, stacking and lifting, which chains reach most),
+    then more of what chains rarely reach: 45 per push task and 12 per placing task. ``scale``
+    shrinks every count (a quick look at the recipe)."""
+
+    def n(count: int) -> int:
+        return max(1, round(count * scale))
+
+    def stage(episodes: int, offset: int, **options) -> GenerateConfig:
+        return GenerateConfig(out=out, episodes=episodes, seed=seed + offset, image_size=image_size, **options)
+
+    return [
+        stage(n(50) * len(TASKS), 0),
+        stage(n(210), 1000, chains=True),
+        stage(n(45) * len(PUSH_TASKS), 2100, tasks=PUSH_TASKS),
+        stage(n(12) * len(PLACE_TASKS), 2200, tasks=PLACE_TASKS),
+    ]

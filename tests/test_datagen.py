@@ -1,6 +1,7 @@
 """`grmg data generate`: real expert episodes written, read back with the episode reader, and checked
 field by field for every annotation, the hand, play, determinism and the command line's errors."""
 
+import itertools
 import os
 import signal
 import subprocess
@@ -14,7 +15,7 @@ import pytest
 
 from grmg.cli import main
 from grmg.episodes import read_episode
-from grmg.generation import GenerateConfig, GenerationError, generate, plan_episode
+from grmg.generation import GenerateConfig, GenerationError, generate, plan_episode, policy_recipe
 from grmg.sim.tasks import TASKS
 
 FAST_TASKS = ("open_drawer", "turn_on_light", "lift_red_block")
@@ -97,6 +98,56 @@ def test_play_episodes_chain_tasks_without_labels(tmp_path):
     assert e.actions is not None and len(e) > 20
 
 
+def test_chain_episodes_are_labelled_tasks_that_start_where_the_last_ended(tmp_path):
+    config = GenerateConfig(out=tmp_path, episodes=1, chains=True, chain_length=3, variants=("B",), image_size=SIZE)
+    report = generate(config)
+    assert report.done == 1 and report.episodes == len(report.paths) == 3
+    episodes = [read_episode(p) for p in sorted(report.paths)]
+    for e in episodes:
+        m = e.meta
+        assert (m.annotation, m.source, m.variant, m.success) == ("full", "play", "B", True)
+        assert m.instruction in TASKS[m.task].instructions and e.actions is not None
+    for before, after in itertools.pairwise(episodes):
+        assert after.meta.task != before.meta.task  # a chain never repeats a task back to back
+        # the next task's first frame is the previous task's final (goal) state
+        np.testing.assert_allclose(after.states[0], before.states[-1], atol=1e-9)
+
+
+def _keys(folder: Path) -> Counter:
+    metas = [read_episode(p).meta for p in folder.glob("*.mcap")]
+    return Counter((m.seed, m.task, m.variant, m.annotation, m.embodiment, m.source) for m in metas)
+
+
+def test_a_second_run_with_the_same_seed_skips_what_is_there(tmp_path, capsys):
+    args = ["data", "generate", "--out", str(tmp_path), "--tasks", ",".join(FAST_TASKS), "--seed", "5"]
+    args += ["--image-size", str(SIZE)]
+    assert main([*args, "--episodes", "2"]) == 0
+    assert "skipped" not in capsys.readouterr().out
+    first = _keys(tmp_path)
+    assert main([*args, "--episodes", "3", "--quiet"]) == 0  # the same two, and one more
+    out, err = capsys.readouterr()
+    assert err == ""  # --quiet: no bar
+    assert "wrote 1 episodes" in out and "skipped 2 episodes already in" in out
+    keys = _keys(tmp_path)
+    assert sum(keys.values()) == 3 and set(keys.values()) == {1} and first.keys() < keys.keys()
+    other = generate(GenerateConfig(out=tmp_path, episodes=1, tasks=FAST_TASKS, seed=5, annotation="no_text",
+                                    image_size=SIZE))  # fmt: skip
+    assert (other.episodes, other.skipped) == (1, 0)  # another annotation is another episode
+
+
+def test_a_chain_continues_past_the_tasks_already_in_the_folder(tmp_path):
+    config = GenerateConfig(out=tmp_path, episodes=1, chains=True, chain_length=3, variants=("B",), image_size=SIZE)
+    first = sorted(generate(config).paths)
+    recorded = _keys(tmp_path)
+    first[-1].unlink()  # as if interrupted before the last task was saved
+    again = generate(config)
+    assert (again.skipped, again.episodes) == (2, 1)
+    (last,) = again.paths
+    assert _keys(tmp_path) == recorded  # the missing task again, nothing twice
+    # acted out unrecorded, the skipped tasks led to the same state: the new episode starts where they ended
+    np.testing.assert_allclose(read_episode(last).states[0], read_episode(first[1]).states[-1], atol=1e-9)
+
+
 def test_failures_are_retried_or_kept_on_request(tmp_path):
     with pytest.raises(GenerationError, match="lift_red_block on variant A"):
         generate(GenerateConfig(tmp_path / "x", 1, tasks=("lift_red_block",), image_size=SIZE, max_steps=3))
@@ -122,6 +173,8 @@ def test_tasks_and_variants_cycle_evenly():
         (["--play", "--annotation", "full"], "--play episodes are unlabelled"),
         (["--play", "--embodiment", "hand"], "neither"),
         (["--play", "--tasks", "open_drawer"], "--tasks does not apply to --play"),
+        (["--chains", "--play"], "--chains records labelled arm episodes"),
+        (["--chains", "--tasks", "open_drawer"], "--tasks does not apply to --chains"),
         (["--episodes", "0"], "--episodes must be at least 1"),
     ],
 )
@@ -150,7 +203,7 @@ def test_ctrl_c_leaves_only_complete_episodes(tmp_path):
         stderr=subprocess.DEVNULL,
         text=True,
     )
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 600  # a guard against a hang, not a speed requirement: busy machines are slow
     while not list(tmp_path.glob("*.mcap")) and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.3)  # into the next episode
@@ -161,3 +214,23 @@ def test_ctrl_c_leaves_only_complete_episodes(tmp_path):
     written = sorted(tmp_path.glob("*.mcap"))
     assert 1 <= len(written) < 20
     assert all(read_episode(p).meta.source == "play" for p in written)
+
+
+def test_policy_recipe_covers_every_task_and_reproduces_the_shipped_seeds(tmp_path):
+    stages = policy_recipe(tmp_path, seed=1000)
+    assert [c.seed for c in stages] == [1000, 2000, 3100, 3200]  # the shipped training set's seeds
+    assert stages[0].episodes == 50 * len(TASKS) and stages[1].chains and stages[1].episodes == 210
+    assert set(stages[2].tasks) == {t for t in TASKS if t.startswith("push_")}
+    small = policy_recipe(tmp_path, scale=0.02)
+    assert all(c.episodes >= 1 for c in small) and sum(c.episodes for c in small) < 60
+    for config in stages:
+        config.resolved()  # every stage is a valid configuration
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["--recipe", "policy", "--episodes", "3"], "drop --episodes"), ([], "give --episodes N (or --recipe policy)")],
+)
+def test_cli_recipe_or_episodes(tmp_path, args, message):
+    with pytest.raises(SystemExit, match=message.replace("(", r"\(").replace(")", r"\)")):
+        main(["data", "generate", "--out", str(tmp_path / "out"), *args])

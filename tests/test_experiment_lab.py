@@ -1,4 +1,4 @@
-"""The experiments' shared report code (benchmarks/experiments/lab.py) on real chain reports: a few
+"""The experiments' shared report code (benchmarks/studies/experiments/lab.py) on real chain reports: a few
 short scripted-expert and random chains, no training."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "experiments"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "experiments"))
 import lab
 import tables
 
@@ -46,13 +46,16 @@ def test_tables_and_ordering(reports) -> None:
     assert [r[0] for r in rows] == ["hurried expert", "random"]
     assert rows[0][6].startswith(f"{reports['hurried expert']['avg_len']:.2f} ± ")
     assert rows[1][7] == "0.50" and rows[0][7] == ""
+
     def report(**full: float) -> dict:
         return {"generated": {"full": full}}
 
     goals = tables.goal_rows({"g": [report(mse=10.0, psnr=20.0, ssim=0.5), report(mse=20.0, psnr=22.0, ssim=0.7)]})
     assert goals == [["g", "15.0 ± 7.1", "21.00 ± 1.41", "0.600 ± 0.141"]]
-    two = {"a": [report(psnr=20.0, ssim=0.6), report(psnr=21.0, ssim=0.5)],
-           tables.COPY: [report(psnr=19.0, ssim=0.7), report(psnr=22.0, ssim=0.7)]}
+    two = {
+        "a": [report(psnr=20.0, ssim=0.6), report(psnr=21.0, ssim=0.5)],
+        tables.COPY: [report(psnr=19.0, ssim=0.7), report(psnr=22.0, ssim=0.7)],
+    }
     assert tables.paired(two, "a", tables.COPY).endswith("PSNR +1.00, -1.00 dB, SSIM -0.100, -0.200")
     assert tables.versus_copy(two).startswith("a does not beat copying the current frame (PSNR 20.50 vs 20.50")
     assert "It matches" in tables.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 import rerun as rr
 from _tiny_agent import IMAGE_SIZE, TinyModels, rrd_entities, rrd_rows, train_tiny
+from workbench_helpers import wait_for
 
 from grmg.cli import main
 from grmg.episodes import read_episode
@@ -111,7 +113,11 @@ def test_rollout_saves_a_verified_recording(models: TinyModels, tmp_path: Path, 
     out = tmp_path / "rollout.rrd"
     args = ["rollout", *agent_args(models), "--task", "open_drawer", "--variant", "D", "--max-steps", "6"]
     assert main([*args, "--save", str(out)]) == 0
-    assert "goal images generated" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "goal images generated" in printed.out
+    bar = printed.err.split("\r")[-1]  # the progress bar's final state: subtask, steps, goals, outcome
+    assert bar.startswith("subtask 1/1 open_drawer") and "6/6" in bar and "goals=1" in bar
+    assert "outcome=failure" in bar or "outcome=success" in bar
     verify_rrd(out)
     assert rrd_entities(out) >= ROLLOUT_ENTITIES
     assert len(rrd_rows(out, "/camera/static", "EncodedImage:blob")) == 6
@@ -124,12 +130,14 @@ def test_rollout_saves_a_verified_recording(models: TinyModels, tmp_path: Path, 
     free = tmp_path / "free.rrd"
     assert main(["rollout", *agent_args(models), "--instruction", "wipe the table", "--max-steps", "3", "--save",
                  str(free)]) == 0  # fmt: skip
-    assert "no success predicate" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "no success predicate" in printed.out and "outcome=no success predicate" in printed.err
     assert [t for _, t in rrd_rows(free, "/instruction", "TextDocument:text")] == [["wipe the table"]]
     with pytest.raises(SystemExit, match="--task NAME or --instruction"):
         main(["rollout", *agent_args(models), "--save", str(tmp_path / "x.rrd")])
-    with pytest.raises(SystemExit, match=r"--save OUT\.rrd or --serve"):
-        main(["rollout", *agent_args(models), "--task", "open_drawer"])
+    assert main(["rollout", *agent_args(models), "--task", "open_drawer", "--max-steps", "2", "--quiet", "--save",
+                 str(tmp_path / "quiet.rrd")]) == 0  # fmt: skip
+    assert capsys.readouterr().err == ""
 
 
 def test_viz_shows_an_episode_with_ground_truth(models: TinyModels, tmp_path: Path) -> None:
@@ -184,9 +192,41 @@ def test_serve_opens_a_loopback_web_viewer() -> None:
     assert viewer.process.poll() is not None
 
 
-def test_viz_serve_streams_until_ctrl_c(models: TinyModels) -> None:
-    path = sorted(models.data.glob("*.mcap"))[0]
-    cmd = [sys.executable, "-m", "grmg.cli", "viz", str(path), "--serve"]
+def _live_processes() -> list[tuple[int, int, int]]:
+    """(pid, parent pid, process group) of every process that is not a zombie, from /proc."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            state, ppid, pgrp = stat.read_text().rsplit(")", 1)[1].split()[:3]
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        if state != "Z":
+            found.append((int(stat.parent.name), int(ppid), int(pgrp)))
+    return found
+
+
+def _children(pid: int) -> set[int]:
+    return {child for child, parent, _ in _live_processes() if parent == pid}
+
+
+def _group_alive(pgid: int) -> bool:
+    return any(group == pgid for _, _, group in _live_processes())
+
+
+@pytest.mark.parametrize(
+    ("command", "stop", "flags"),
+    [("viz", signal.SIGINT, ["--serve"]), ("viz", signal.SIGTERM, []), ("rollout", signal.SIGTERM, [])],
+    ids=["viz-sigint", "viz-sigterm-by-default", "rollout-sigterm-by-default"],
+)
+def test_serve_streams_until_stopped_and_takes_its_viewer_down(
+    models: TinyModels, command: str, stop: int, flags: list[str]
+) -> None:
+    """Served with --serve, or without --save or --serve at all (the default)."""
+    if command == "viz":
+        args = ["viz", str(sorted(models.data.glob("*.mcap"))[0])]
+    else:
+        args = ["rollout", *agent_args(models), "--task", "open_drawer", "--max-steps", "2"]
+    cmd = [sys.executable, "-m", "grmg.cli", *args, *flags]
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=Path(__file__).parents[1]
     )
@@ -194,18 +234,26 @@ def test_viz_serve_streams_until_ctrl_c(models: TinyModels) -> None:
         lines = []
         while not (lines and lines[-1].startswith("serving")):
             line = proc.stdout.readline()
-            assert line, f"grmg viz --serve ended early: {lines}"
+            assert line, f"grmg {command} {flags} ended early: {lines}"
             lines.append(line.strip())
         url = next(x for x in lines if x.startswith("Rerun web viewer: ")).split(": ", 1)[1]
         assert url.startswith("http://127.0.0.1:")
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200
-        proc.send_signal(signal.SIGINT)
+        servers = _children(proc.pid)  # `python -m rerun`, each the leader of its own process group
+        assert servers and all(_group_alive(pid) for pid in servers)
+        proc.send_signal(stop)
         assert proc.wait(30) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    try:
+        for pid in servers:  # the viewer binary and its parent, stopped by the command on its way out
+            wait_for(lambda pid=pid: not _group_alive(pid), f"Rerun server group {pid} to exit after {command}")
+    finally:
+        for pid in filter(_group_alive, servers):  # never leave a failed run's servers behind
+            os.killpg(pid, signal.SIGKILL)
 
 
 def test_help_stays_free_of_torch_and_rerun() -> None:

@@ -25,7 +25,7 @@ class GoalGenConfig:
     attention_head_dim: int = 16
     norm_num_groups: int = 8
     text_dim: int = 384  # all-MiniLM-L6-v2 token embeddings
-    # Diffusion: DDPM training, a fast multistep sampler at inference.
+    # Diffusion (docs/architecture.md, "Goal generator"): DDPM training, a fast multistep sampler at inference.
     train_timesteps: int = 1000
     # What is diffused and what the UNet outputs. "image": the goal itself, "change": (goal - current) / 2,
     # which is zero wherever the scene does not move in the N steps, so a model that has learnt nothing yet
@@ -113,8 +113,13 @@ CONFIGS: dict[str, GoalGenConfig] = {
     ),
     "cpu": GoalGenConfig(**_NAMED),
     "gpu": GoalGenConfig(
-        image_size=128, block_out_channels=(64, 128, 256, 256), attention_levels=(1, 2, 3), layers_per_block=2,
-        attention_head_dim=32, norm_num_groups=32, **_NAMED,
+        image_size=128,
+        block_out_channels=(64, 128, 256, 256),
+        attention_levels=(1, 2, 3),
+        layers_per_block=2,
+        attention_head_dim=32,
+        norm_num_groups=32,
+        **_NAMED,
     ),
 }
 

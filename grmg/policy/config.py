@@ -1,9 +1,12 @@
-"""The policy's architecture and loss settings, and the three named sizes.
+"""The policy's architecture and loss settings, and the named sizes.
 
 One frozen dataclass rebuilds the model: it is what a checkpoint's ``config.json`` stores under
-"model", so ``from_json`` refuses unknown fields (a typo must not silently become a default).
-``tiny`` exists for tests (a forward in milliseconds), ``cpu`` is sized to train on two CPU cores in
-about an hour (64 px), ``gpu`` is the same code wider and deeper at 128 px.
+"model", so ``from_json`` refuses unknown fields (a typo must not silently become a default), and its
+defaults are those of the earliest checkpoints (a ViT learnt from scratch, no absolute pose), so they
+keep loading. ``tiny`` and ``tiny-lite0`` exist for tests (a forward in milliseconds); ``cpu``, the
+shipped size, reads 64 px cameras through the frozen ImageNet backbone and trains in under an hour
+on two CPU cores from cached features; ``cpu-vit`` is the earlier ViT default, the backbone's
+control; ``gpu`` is the backbone at 128 / 96 px with a wider, deeper trunk.
 """
 
 from __future__ import annotations
@@ -35,7 +38,12 @@ _POSITIVE = (
     "dec_patch",
     "dec_dim",
     "dec_layers",
+    "static_size",
+    "wrist_size",
+    "goal_size",
+    "feature_copies",
 )
+BACKBONES = ("", "efficientnet-lite0")
 
 
 @dataclass(frozen=True)
@@ -58,6 +66,18 @@ class PolicyConfig(JsonConfig):
     resampler_tokens: int = 4  # tokens per image after resampling
     resampler_layers: int = 1
     shift_augment: int = 4  # training-time random shift of the input images, in pixels (0: off)
+    # Frozen pretrained backbone (grmg/policy/backbone.py) instead of the ViT: "" trains the ViT from
+    # scratch on image_size pixels; "efficientnet-lite0" feeds the resampler the frozen ImageNet
+    # network's stride-16 features of each camera at its own size, computed once per frame and cached
+    # in training (grmg/policy/features.py). image_size is then only the future-frame head's size.
+    backbone: str = ""
+    static_size: int = 64  # px fed to the backbone: the static camera (4x4 feature cells)
+    wrist_size: int = 64  # the wrist camera (4x4)
+    goal_size: int = 64  # the goal image, at the goal generator's resolution (4x4); at static_size
+    # the goal's features are the static camera's, cached once
+    feature_copies: int = 2  # cached feature copies per frame in training: one clean, the rest jittered
+    film: bool = True  # the instruction scales and shifts the feature cells and steers the resampler
+    absolute_state: bool = False  # also feed the EE pose in the world frame and its height above the table
     # Query tokens per step.
     obs_tokens: int = 2  # [OBS] tokens feeding the future-image decoder
     # cVAE action head.
@@ -70,7 +90,7 @@ class PolicyConfig(JsonConfig):
     dec_patch: int = 16
     dec_dim: int = 64
     dec_layers: int = 1
-    # Ablations (DESIGN.md "GR-MG facts"): w/o text = goal image only; w/o image = text only (GR-1-like).
+    # Ablations (docs/architecture.md, "Policy"): w/o text = goal image only; w/o image = text only (GR-1-like).
     use_text: bool = True
     use_goal_image: bool = True
     # Input/target scales, so the network sees values of order one (see grmg/policy/state.py).
@@ -78,7 +98,7 @@ class PolicyConfig(JsonConfig):
     gripper_scale: float = 0.08  # m: the fully open width
     action_pos_scale: float = 0.05  # m per step: the expert moves at most 4.5 cm per step
     action_rot_scale: float = 0.3  # rad per step: the expert turns at most 0.3 rad per step
-    # Loss weights (DESIGN.md).
+    # Loss weights (docs/architecture.md, "Policy").
     w_arm: float = 1.0
     w_gripper: float = 0.01
     w_kl: float = 1.0
@@ -102,37 +122,72 @@ class PolicyConfig(JsonConfig):
         for dim, heads, what in widths:
             if dim % heads:
                 raise ValueError(f"PolicyConfig.{what}={dim} must be divisible by its head count {heads}")
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"PolicyConfig.backbone must be one of {BACKBONES}, got {self.backbone!r}")
         if self.shift_augment < 0 or self.future_offset < 0:
             raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
+
+    @property
+    def input_size(self) -> int:
+        """The camera resolution an agent should keep its frames at: the largest the model reads
+        (with a backbone each camera is resized to its own size from this)."""
+        return max(self.static_size, self.wrist_size, self.goal_size) if self.backbone else self.image_size
 
     def with_(self, **changes: Any) -> PolicyConfig:
         return dataclasses.replace(self, **changes)
 
 
+_TINY = PolicyConfig(
+    image_size=16,
+    history=3,
+    chunk=2,
+    d_model=32,
+    layers=2,
+    heads=2,
+    patch=8,
+    enc_dim=16,
+    enc_layers=1,
+    enc_heads=2,
+    resampler_tokens=2,
+    obs_tokens=1,
+    latent=8,
+    cvae_dim=16,
+    aux_heads=2,
+    dec_patch=8,
+    dec_dim=16,
+    shift_augment=0,
+)
+
 CONFIGS: dict[str, PolicyConfig] = {
-    "tiny": PolicyConfig(
-        image_size=16,
-        history=3,
-        chunk=2,
-        d_model=32,
-        layers=2,
-        heads=2,
-        patch=8,
-        enc_dim=16,
-        enc_layers=1,
-        enc_heads=2,
+    "tiny": _TINY,
+    # The tiny ViT's sizes with the frozen backbone instead (tests of the backbone path).
+    "tiny-lite0": _TINY.with_(
+        backbone="efficientnet-lite0", absolute_state=True, static_size=32, wrist_size=16, goal_size=32
+    ),
+    # The shipped size: frozen ImageNet features, so the CPU trains only the resampler, trunk and heads.
+    "cpu": PolicyConfig(
+        image_size=32,
+        history=4,
+        chunk=5,
+        layers=3,
         resampler_tokens=2,
         obs_tokens=1,
-        latent=8,
-        cvae_dim=16,
-        aux_heads=2,
+        enc_layers=1,
+        backbone="efficientnet-lite0",
+        absolute_state=True,
         dec_patch=8,
-        dec_dim=16,
-        shift_augment=0,
+        w_gripper=0.1,
     ),
-    "cpu": PolicyConfig(),
+    # The earlier default: a small ViT learnt from scratch on 64 px (the pretrained encoder's control).
+    "cpu-vit": PolicyConfig(),
     "gpu": PolicyConfig(
-        image_size=128,
+        backbone="efficientnet-lite0",
+        absolute_state=True,
+        static_size=128,
+        wrist_size=96,
+        goal_size=64,
+        feature_copies=4,
+        image_size=64,
         d_model=384,
         layers=12,
         heads=6,
