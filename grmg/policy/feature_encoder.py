@@ -18,7 +18,7 @@ from torch import nn
 
 from grmg.policy.backbone import FEATURE_CHANNELS, STRIDE
 from grmg.policy.config import PolicyConfig
-from grmg.policy.layers import Block, Stack
+from grmg.policy.layers import Resampled, Stack
 from grmg.text import EMBED_DIM as TEXT_DIM
 
 ROLES = ("static", "wrist", "goal")
@@ -33,7 +33,7 @@ def role_sizes(config: PolicyConfig) -> dict[str, int]:
     return {"static": config.static_size, "wrist": config.wrist_size, "goal": config.goal_size}
 
 
-class FeatureEncoder(nn.Module):
+class FeatureEncoder(Resampled):
     def __init__(self, config: PolicyConfig) -> None:
         super().__init__()
         d = config.enc_dim
@@ -50,27 +50,20 @@ class FeatureEncoder(nn.Module):
         self.text_film.requires_grad_(self.film)
         self.text_query.requires_grad_(self.film)
         self.mix = Stack(config.enc_layers, d, config.enc_heads, config.mlp_ratio, config.dropout)
-        self.latents = nn.Parameter(torch.randn(1, config.resampler_tokens, d) * 0.02)
-        self.resampler = nn.ModuleList(
-            Block(d, config.enc_heads, config.mlp_ratio, config.dropout, cross=True)
-            for _ in range(config.resampler_layers)
-        )
-        self.norm = nn.LayerNorm(d)
-        self.proj = nn.Linear(d, config.d_model)
+        c = config
+        self.build_resampler(c.enc_dim, c.enc_heads, c.resampler_tokens, c.resampler_layers, c.d_model, c.mlp_ratio,
+                             c.dropout)  # fmt: skip
 
     def forward(self, features: torch.Tensor, role: str, text: torch.Tensor, has_text: torch.Tensor) -> torch.Tensor:
         """features (B, ..., C, m, m) of one role, text (B, 384), has_text (B,) -> (B, ..., R, d_model)."""
         lead = features.shape[:-3]
         x = features.reshape(-1, *features.shape[-3:]).flatten(2).transpose(1, 2).float()  # (N, m*m, C)
         x = self.inp(x) + self.pos[role] + self.role[role]
-        queries = self.latents.expand(x.shape[0], -1, -1)
+        steer = None
         if self.film:
             per_image = x.shape[0] // text.shape[0]  # the ... dims, flattened after B
             cond = (text * has_text[:, None].to(text.dtype)).repeat_interleave(per_image, 0)
             gamma, beta = self.text_film(cond)[:, None].chunk(2, -1)
             x = x * (1 + gamma) + beta
-            queries = queries + self.text_query(cond)[:, None]
-        x = self.mix(x)
-        for block in self.resampler:
-            queries = block(queries, context=x)
-        return self.proj(self.norm(queries)).reshape(*lead, -1, self.proj.out_features)
+            steer = self.text_query(cond)[:, None]
+        return self.resample(self.mix(x), steer).reshape(*lead, -1, self.proj.out_features)

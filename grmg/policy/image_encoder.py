@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from grmg.policy.config import PolicyConfig
-from grmg.policy.layers import Block, Stack
+from grmg.policy.layers import Resampled, Stack
 
 CAMERA_IDS = {"static": 0, "wrist": 1}
 PIXEL_MEAN, PIXEL_STD = 0.5, 0.25  # maps [0, 1] to about [-2, 2]; the sim's images are mid-grey on average
@@ -42,7 +42,7 @@ def random_shift(images: torch.Tensor, pad: int) -> torch.Tensor:
     return out.permute(0, 3, 1, 2).reshape(b, n, c, s, s)
 
 
-class ImageEncoder(nn.Module):
+class ImageEncoder(Resampled):
     def __init__(self, config: PolicyConfig) -> None:
         super().__init__()
         d, patches = config.enc_dim, (config.image_size // config.patch) ** 2
@@ -50,21 +50,13 @@ class ImageEncoder(nn.Module):
         self.pos = nn.Parameter(torch.randn(1, patches, d) * 0.02)
         self.camera = nn.Parameter(torch.randn(len(CAMERA_IDS), d) * 0.02)
         self.vit = Stack(config.enc_layers, d, config.enc_heads, config.mlp_ratio, config.dropout)
-        self.latents = nn.Parameter(torch.randn(1, config.resampler_tokens, d) * 0.02)
-        self.resampler = nn.ModuleList(
-            Block(d, config.enc_heads, config.mlp_ratio, config.dropout, cross=True)
-            for _ in range(config.resampler_layers)
-        )
-        self.norm = nn.LayerNorm(d)
-        self.proj = nn.Linear(d, config.d_model)
+        c = config
+        self.build_resampler(c.enc_dim, c.enc_heads, c.resampler_tokens, c.resampler_layers, c.d_model, c.mlp_ratio,
+                             c.dropout)  # fmt: skip
 
     def forward(self, images: torch.Tensor, camera: str) -> torch.Tensor:
         """(..., 3, S, S) uint8 images of one camera -> (..., R, d_model) tokens."""
         lead = images.shape[:-3]
         x = self.patch_embed(normalise_pixels(images.reshape(-1, *images.shape[-3:])))
         x = x.flatten(2).transpose(1, 2) + self.pos + self.camera[CAMERA_IDS[camera]]
-        patches = self.vit(x)
-        latents = self.latents.expand(patches.shape[0], -1, -1)
-        for block in self.resampler:
-            latents = block(latents, context=patches)
-        return self.proj(self.norm(latents)).reshape(*lead, -1, self.proj.out_features)
+        return self.resample(self.vit(x)).reshape(*lead, -1, self.proj.out_features)

@@ -68,3 +68,27 @@ class Stack(nn.Module):
         for block in self.blocks:
             x = block(x, mask)
         return self.norm(x)
+
+
+class Resampled(nn.Module):
+    """Base of the image encoders: R learned latents read the image's tokens through perceiver
+    resampler blocks (Flamingo), then a norm and a projection to the trunk's width. Both encoders
+    inherit it, so the resampler's parameters keep the same names (``latents``, ``resampler.*``,
+    ``norm``, ``proj``) in every checkpoint. A subclass builds it last (``build_resampler``), so its
+    parameters are drawn after the subclass's own, in the order they always were."""
+
+    def build_resampler(self, dim: int, heads: int, tokens: int, layers: int, out_dim: int, mlp_ratio: float,
+                        dropout: float) -> None:  # fmt: skip
+        self.latents = nn.Parameter(torch.randn(1, tokens, dim) * 0.02)
+        self.resampler = nn.ModuleList(Block(dim, heads, mlp_ratio, dropout, cross=True) for _ in range(layers))
+        self.norm = nn.LayerNorm(dim)
+        self.proj = nn.Linear(dim, out_dim)
+
+    def resample(self, tokens: torch.Tensor, query_offset: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, L, dim) image tokens -> (N, R, out_dim); ``query_offset`` (N, 1, dim) shifts the latents."""
+        queries = self.latents.expand(tokens.shape[0], -1, -1)
+        if query_offset is not None:
+            queries = queries + query_offset
+        for block in self.resampler:
+            queries = block(queries, context=tokens)
+        return self.proj(self.norm(queries))
