@@ -71,22 +71,21 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     make_agent = _make_agent_factory(args)
     learned = args.agent == "grmg"  # only a learned agent looks at the cameras: render for it alone
     env_config = EnvConfig(variant=args.variant.upper(), image_size=args.image_size, render=learned)
+    common = {
+        "variant": args.variant.upper(),
+        "seed": args.seed,
+        "tasks": tasks,
+        "max_steps": args.max_steps,
+        "instructions": instructions,
+        "env_config": env_config,
+        "progress": not args.quiet,
+        "workers": args.workers,
+    }
     if args.mode == "tasks":
         if args.rerun:
             raise SystemExit("grmg eval: --rerun records chains; it does not apply to --mode tasks")
         try:
-            report = evaluate_tasks(
-                make_agent,
-                variant=args.variant.upper(),
-                resets=args.resets,
-                seed=args.seed,
-                tasks=tasks,
-                max_steps=args.max_steps,
-                instructions=instructions,
-                env_config=env_config,
-                progress=not args.quiet,
-                workers=args.workers,
-            )
+            report = evaluate_tasks(make_agent, resets=args.resets, **common)
         except RuntimeError as e:
             raise SystemExit(f"grmg eval: {e}") from None
         return _print_report(args, report, make_agent if learned else None, "attempts")
@@ -96,19 +95,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
         recorder = EvalRecorder()
     try:
-        report = evaluate(
-            make_agent,
-            variant=args.variant.upper(),
-            chains=args.chains,
-            seed=args.seed,
-            max_steps=args.max_steps,
-            instructions=instructions,
-            env_config=env_config,
-            progress=not args.quiet,
-            workers=args.workers,
-            observer=recorder,
-            tasks=tasks,
-        )
+        report = evaluate(make_agent, chains=args.chains, observer=recorder, **common)
     except RuntimeError as e:  # e.g. no feasible chain of 5 among the listed --tasks
         raise SystemExit(f"grmg eval: {e}") from None
     if recorder is not None:

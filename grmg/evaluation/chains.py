@@ -40,10 +40,7 @@ class EvalReport:
     def table(self) -> str:
         head = "tasks in a row " + "".join(f"{k:>8d}" for k in range(1, CHAIN_LENGTH + 1))
         row = "success rate   " + "".join(f"{100 * r:7.1f}%" for r in self.success_rates)
-        tasks = "\n".join(
-            f"  {name:32s} {int(v['successes']):4d}/{int(v['attempts']):<4d} {100 * v['rate']:6.1f}%"
-            for name, v in sorted(self.per_task.items())
-        )
+        tasks = per_task_lines(dict(sorted(self.per_task.items())))
         return (
             f"CALVIN-style evaluation: agent={self.agent} variant={self.variant} chains={self.chains}\n"
             f"{head}\n{row}\naverage length: {self.avg_len:.2f} (of {CHAIN_LENGTH})\n"
@@ -65,6 +62,14 @@ def summarise(results: list[ChainResult]) -> tuple[list[float], float, dict[str,
     for v in per_task.values():
         v["rate"] = v["successes"] / v["attempts"]
     return rates, float(lengths.mean()) if len(results) else 0.0, per_task
+
+
+def per_task_lines(per_task: dict[str, dict[str, float]]) -> str:
+    """The per-task rows of a report's table: name, successes/attempts, rate."""
+    return "\n".join(
+        f"  {name:32s} {int(v['successes']):4d}/{int(v['attempts']):<4d} {100 * v['rate']:6.1f}%"
+        for name, v in per_task.items()
+    )
 
 
 def run_settings(

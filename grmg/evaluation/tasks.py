@@ -20,7 +20,7 @@ from functools import partial
 import numpy as np
 from tqdm import tqdm
 
-from grmg.evaluation.chains import agent_name, run_settings
+from grmg.evaluation.chains import agent_name, per_task_lines, run_settings
 from grmg.evaluation.parallel import run_jobs
 from grmg.sim.demos import SetupFailed, prepare
 from grmg.sim.env import EnvConfig, TabletopEnv
@@ -78,10 +78,7 @@ class TaskReport:
         return d
 
     def table(self) -> str:
-        rows = "\n".join(
-            f"  {name:32s} {int(v['successes']):4d}/{int(v['attempts']):<4d} {100 * v['rate']:6.1f}%"
-            for name, v in self.per_task.items()
-        )
+        rows = per_task_lines(self.per_task)
         return (
             f"single-task evaluation: agent={self.agent} variant={self.variant} resets per task={self.resets}\n"
             f"{rows}\nmean task success: {100 * self.mean_task_success:.1f}%\nwall time: {self.wall_s:.1f} s"
