@@ -28,17 +28,21 @@ TASK_NAME = "policy"  # the checkpoint's "task" field
 KIND = "a policy one"  # how a refusal names what was expected
 
 
-def _frames(name: str, frames: np.ndarray, size: int, single: bool = False) -> torch.Tensor:
-    """(T, H, W, 3) (or (H, W, 3) when ``single``) uint8 -> (1, T, 3, S, S) (or (1, 3, S, S)) tensor."""
+def _checked(name: str, frames: np.ndarray, single: bool = False) -> np.ndarray:
+    """(T, H, W, 3) square uint8 frames (one (H, W, 3) frame with ``single``, returned as (1, H, W, 3));
+    anything else is refused naming the argument."""
     frames = np.asarray(frames)
     want = 3 if single else 4
     if frames.ndim != want or frames.shape[-1] != 3 or frames.dtype != np.uint8 or frames.shape[-3] != frames.shape[-2]:
         shape = "(H, W, 3)" if single else "(T, H, W, 3)"
         raise ValueError(f"{name} must be square uint8 RGB of shape {shape}, got {frames.dtype} {frames.shape}")
-    stack = frames[None] if single else frames
-    resized = np.stack([resize_square(f, size) for f in stack])
-    out = torch.from_numpy(np.ascontiguousarray(resized.transpose(0, 3, 1, 2)))
-    return out if single else out[None]
+    return frames[None] if single else frames
+
+
+def _pixels(frames: np.ndarray, size: int) -> torch.Tensor:
+    """(N, H, W, 3) uint8 -> (N, 3, S, S) tensor at the ViT's size."""
+    resized = np.stack([resize_square(f, size) for f in frames])
+    return torch.from_numpy(np.ascontiguousarray(resized.transpose(0, 3, 1, 2)))
 
 
 class Policy:
@@ -104,16 +108,18 @@ class Policy:
             )
         if not np.isfinite(states).all():
             raise ValueError("states_hist contains NaN or infinite values")
-        static = _frames("static_hist", static_hist, cfg.image_size)
-        wrist = _frames("wrist_hist", wrist_hist, cfg.image_size)
-        if static.shape[1] != t or wrist.shape[1] != t:
-            lengths = f"static_hist {static.shape[1]}, wrist_hist {wrist.shape[1]}, states_hist {t}"
+        static = _checked("static_hist", static_hist)
+        wrist = _checked("wrist_hist", wrist_hist)
+        if len(static) != t or len(wrist) != t:
+            lengths = f"static_hist {len(static)}, wrist_hist {len(wrist)}, states_hist {t}"
             raise ValueError(f"the histories must have one length; got {lengths}")
-        goal_in = _frames("goal", goal, cfg.image_size, single=True)
-        if self._features is not None:  # the checks above passed: encode the frames as given
-            static = self._features("static", np.asarray(static_hist))[None]
-            wrist = self._features("wrist", np.asarray(wrist_hist))[None]
-            goal_in = self._features("goal", np.asarray(goal)[None])
+        goal_frame = _checked("goal", goal, single=True)
+        if self._features is not None:  # the backbone resizes each camera to its own size
+            static, wrist = self._features("static", static)[None], self._features("wrist", wrist)[None]
+            goal_in = self._features("goal", goal_frame)
+        else:
+            static, wrist = _pixels(static, cfg.image_size)[None], _pixels(wrist, cfg.image_size)[None]
+            goal_in = _pixels(goal_frame, cfg.image_size)
         text, has_text = self._text_input(instruction)
         dev = self.device
         out = self.model(
