@@ -160,16 +160,16 @@ class GRMGAgent:
         s, gen, source = self.state, self.goalgen, self.settings.goal_source
         assert gen is not None
         image = resize_square(static, gen.config.image_size)
-        if source != "generated":
-            s.goal = {"oracle": lambda: resize_square(self._oracle, gen.config.image_size), "copy": lambda: image,
-                      "blank": lambda: np.zeros_like(image)}[source]()  # fmt: skip
-            s.goal_step = s.step
-            s.generations += 1
-            s.total_generations += 1
-            return
-        s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
-        seed = generation_seed(self.settings.seed, s.subtask, s.generations)
-        s.goal = gen.generate(image, s.instruction, s.progress, seed=seed)
+        if source == "generated":
+            s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
+            seed = generation_seed(self.settings.seed, s.subtask, s.generations)
+            s.goal = gen.generate(image, s.instruction, s.progress, seed=seed)
+        elif source == "oracle":
+            s.goal = resize_square(self._oracle, gen.config.image_size)
+        elif source == "copy":
+            s.goal = image
+        else:  # blank
+            s.goal = np.zeros_like(image)
         s.goal_step = s.step
         s.generations += 1
         s.total_generations += 1
