@@ -39,7 +39,7 @@ import contextlib
 import dataclasses
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -243,6 +243,30 @@ def _meta(config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, position:
     )
 
 
+@contextlib.contextmanager
+def _episode(config: GenerateConfig, meta: EpisodeMeta) -> Iterator[EpisodeWriter]:
+    """A writer for one attempt whose partial file is discarded by any exception (Ctrl-C included:
+    a generated episode is reproducible from its seed, so a truncated copy has no value)."""
+    writer = EpisodeWriter(config.out, meta)
+    try:
+        yield writer
+    except BaseException:
+        with contextlib.suppress(RuntimeError):  # raised if an interrupted save() had closed it
+            writer.discard()
+        writer.partial_path.unlink(missing_ok=True)
+        raise
+
+
+def _save(recorder: _Recorder, report: GenerateReport, success: bool | None) -> None:
+    """Add the final frame, publish the episode and count it (save time is write time)."""
+    recorder.finish()
+    started = time.perf_counter()
+    report.paths.append(recorder.writer.save(success=success))
+    report.timing.write_s += time.perf_counter() - started
+    report.frames += recorder.writer.frames
+    report.episodes += 1
+
+
 def _record(
     config: GenerateConfig, env: TabletopEnv, plan: EpisodePlan, report: GenerateReport, existing: _Existing
 ) -> bool:
@@ -251,36 +275,25 @@ def _record(
     if existing.take(meta):
         report.skipped += 1
         return True
-    writer = EpisodeWriter(config.out, meta)
     try:
-        recorder = _Recorder(env, writer, report.timing)
-        if config.play:
-            env.reset(plan.seed)
-            play(env, config.play_tasks, plan.seed, on_step=recorder, max_steps=config.max_steps)
-            success = None
-        else:
-            task = TASKS[plan.task]
-            success = demonstrate(env, task, plan.seed, on_step=recorder, max_steps=config.max_steps).success
-        if success is False and not config.keep_failures:
-            writer.discard()
-            report.failures_discarded += 1
-            return False
-        recorder.finish()
-        save_started = time.perf_counter()
-        report.paths.append(writer.save(success=success))
-        report.timing.write_s += time.perf_counter() - save_started
-        report.frames += writer.frames
-        report.episodes += 1
-        return True
+        with _episode(config, meta) as writer:
+            recorder = _Recorder(env, writer, report.timing)
+            if config.play:
+                env.reset(plan.seed)
+                play(env, config.play_tasks, plan.seed, on_step=recorder, max_steps=config.max_steps)
+                success = None
+            else:
+                task = TASKS[plan.task]
+                success = demonstrate(env, task, plan.seed, on_step=recorder, max_steps=config.max_steps).success
+            if success is False and not config.keep_failures:
+                writer.discard()
+                report.failures_discarded += 1
+                return False
+            _save(recorder, report, success)
+            return True
     except SetupFailed:
-        writer.discard()
         report.setups_infeasible += 1
         return False
-    except BaseException:  # Ctrl-C included: the episode is reproducible from its seed
-        with contextlib.suppress(RuntimeError):  # raised if an interrupted save() had closed it
-            writer.discard()
-        writer.partial_path.unlink(missing_ok=True)
-        raise
 
 
 def _record_chain(
@@ -302,23 +315,13 @@ def _record_chain(
             report.skipped += 1
             done += 1
             continue
-        writer = EpisodeWriter(config.out, meta)
-        try:
+        with _episode(config, meta) as writer:
             recorder = _Recorder(env, writer, report.timing)
-            result = run_subtask(env, agent, task, max_steps=config.max_steps, on_step=recorder)
-            if not result.success:
+            if not run_subtask(env, agent, task, max_steps=config.max_steps, on_step=recorder).success:
                 writer.discard()
                 report.failures_discarded += 1
                 break
-            recorder.finish()
-            report.paths.append(writer.save(success=True))
-        except BaseException:
-            with contextlib.suppress(RuntimeError):
-                writer.discard()
-            writer.partial_path.unlink(missing_ok=True)
-            raise
-        report.frames += writer.frames
-        report.episodes += 1
+            _save(recorder, report, True)
         done += 1
     return done > 0
 
