@@ -107,7 +107,7 @@ def markdown(card: dict) -> str:
         )
     lines += [
         "",
-        "## Goal images (the held-out id-hash split of --data; the data line says which episodes)",
+        f"## Goal images ({card['goal_images']['settings']['split']} episodes of the data the data line names)",
         "",
         "| goals | region | n | MSE (0-255) | PSNR dB (of the mean MSE) | SSIM |",
         "|---|---|---|---|---|---|",
@@ -139,7 +139,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", help="policy run or checkpoint folder")
     ap.add_argument("--goalgen", help="goal generator run or checkpoint folder (default: keep the shipped one)")
-    ap.add_argument("--data", help="the goal generator's training folder (held-out episodes scored)")
+    ap.add_argument("--data", help="episodes whose goal frames are scored (the goal generator's training folder)")
+    ap.add_argument(
+        "--split",
+        default="heldout",
+        choices=["heldout", "train", "all"],
+        help="which of --data's episodes to score: heldout (default, for a training folder) or all (fresh episodes)",
+    )
     ap.add_argument("--data-command", default="", help="how --data was generated, for the card")
     ap.add_argument("--policy-command", default="", help="the policy's training command, for the card")
     ap.add_argument("--goalgen-command", default="", help="the goal generator's training command, for the card")
@@ -181,6 +187,8 @@ def main() -> int:
         args.data,
         "--samples",
         str(GOAL_SAMPLES),
+        "--split",
+        args.split,
         "--quiet",
     )
     goal["wall_s"] = round(goal_wall, 1)
