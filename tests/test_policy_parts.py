@@ -135,3 +135,17 @@ def test_config_json_round_trip_and_errors() -> None:
         PolicyConfig(patch=7)
     with pytest.raises(ValueError, match="unknown policy config"):
         get_config("huge")
+
+
+def test_config_settings_from_the_command_line() -> None:
+    changed = CFG.with_settings(["wrist_size=96", "film=false", "w_gripper=0.3"])
+    assert (changed.wrist_size, changed.film, changed.w_gripper) == (96, False, 0.3)
+    assert changed.with_(wrist_size=CFG.wrist_size, film=CFG.film, w_gripper=CFG.w_gripper) == CFG
+    with pytest.raises(ValueError, match="'nope=1': expected FIELD=VALUE"):
+        CFG.with_settings(["nope=1"])
+    with pytest.raises(ValueError, match="'chunk=x': expected a value of type int"):
+        CFG.with_settings(["chunk=x"])
+    with pytest.raises(ValueError, match="expected true or false"):
+        CFG.with_settings(["film=maybe"])
+    with pytest.raises(ValueError, match="chunk must be at least 1"):
+        CFG.with_settings(["chunk=0"])

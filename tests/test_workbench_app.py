@@ -213,6 +213,26 @@ def test_stopping_the_server_mid_recording_saves_an_interrupted_episode(bench, t
     assert not list(bench.config.recordings.glob("*.partial"))
 
 
+def test_shutting_down_with_tabs_open_leaves_their_removed_panels_alone(bench, tab):
+    """The server's stop removes every tab's panel, then reports the tabs gone; the holder's
+    departure used to refresh the other tabs' (removed) panels and raise in viser's thread."""
+    watcher = ScriptedTab(bench.server)
+    wait_for(lambda: watcher.client_id in bench.arbiter._panels, "the watcher's panel")
+    holder = bench.server.get_clients()[bench.arbiter.holder]
+    panels = list(bench.arbiter._panels.values())
+    left: list[int] = []
+    bench.arbiter.holder_left.append(left.append)
+    bench.arbiter.close()
+    for text, button in panels:  # what the server's stop does to them
+        text.remove()
+        button.remove()
+    with pytest.raises(RuntimeError, match="removed"):
+        panels[-1][0].content = "still there?"  # the failure the arbiter now avoids
+    bench.arbiter._disconnect(holder)
+    assert left == [] and bench.arbiter._panels == {}
+    watcher.close()
+
+
 def test_the_tab_closing_while_the_server_stops_saves_the_episode_once(bench, tab):
     """The tab's departure and the shutdown both save a running recording as interrupted; when they
     race, one saves it and the other finds nothing to do (CI once saw the loser raise)."""

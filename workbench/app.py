@@ -127,6 +127,7 @@ class Workbench:
         self.record.finish_interrupted()
         self.player.close()
         self.mirror.stop()
+        self.arbiter.close()
         self.server.stop()
 
     def serve(self) -> None:

@@ -30,12 +30,15 @@ class ControlArbiter:
         # action that sets a guarded field triggers that field's callback on the same thread).
         self._actions = threading.RLock()
         self._panels: dict[int, tuple[viser.GuiMarkdownHandle, viser.GuiButtonHandle]] = {}
+        self._closed = False
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 
     # ------------------------------------------------------------------ tabs
     def _connect(self, client: viser.ClientHandle) -> None:
         with self._lock:
+            if self._closed:
+                return
             with self.folder:
                 text = client.gui.add_markdown("")
                 button = client.gui.add_button("Take control", icon=viser.Icon.HAND_GRAB)
@@ -48,12 +51,20 @@ class ControlArbiter:
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self._panels.pop(client.client_id, None)
-            if self.holder != client.client_id:
+            if self._closed or self.holder != client.client_id:
                 return
             self.holder = None
             self._refresh()
         for callback in self.holder_left:
             callback(client.client_id)
+
+    def close(self) -> None:
+        """Before the server stops: the tabs' panels are about to be removed with their connections,
+        so the disconnects that follow must neither update them nor run the holder-left callbacks
+        (the workbench is already finishing what they would)."""
+        with self._lock:
+            self._closed = True
+            self._panels.clear()
 
     def take(self, client_id: int) -> None:
         with self._lock:

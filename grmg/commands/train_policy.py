@@ -17,7 +17,8 @@ Train the multi-modal goal-conditioned policy on the episodes of a recordings fo
 Each sample is a window of h steps (both cameras, the state, the next k actions) with a goal image
 that is a real frame 1-25 steps after the window. --fraction 0.1 keeps the first 10% of each task's
 fully-annotated episodes (the paper's data-scarcity setting). --no-text and --no-goal-image are the
-paper's ablations (goal image only; text only, GR-1-like).
+paper's ablations (goal image only; text only, GR-1-like). --set FIELD=VALUE changes one field of the
+model size (grmg/policy/config.py), for a sweep: --set history=6 --set w_gripper=0.3.
 
 The run folder OUT gets log.jsonl and checkpoints/step_*/ (config.json, model.safetensors with the
 EMA weights, train_state/); --resume continues its newest intact checkpoint. The main settings of the
@@ -38,7 +39,8 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.train.flags import config_from_args
 
     try:
-        model = get_config(args.config).with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
+        model = get_config(args.config).with_settings(args.set or [])
+        model = model.with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
         train = config_from_args(args, TRAIN_PRESETS[args.config])
         task = PolicyTask(
             data=args.data,
@@ -83,6 +85,12 @@ def register(models: argparse._SubParsersAction) -> None:
         default="cpu",
         help="model size (default cpu: frozen ImageNet backbone; cpu-vit: a "
         "ViT learnt from scratch; tiny, tiny-lite0: tests)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="change one model field of --config (repeatable), e.g. --set wrist_size=96 --set chunk=8",
     )
     p.add_argument("--fraction", type=float, default=1.0, help="share of each task's full episodes (default 1)")
     p.add_argument("--variants", metavar="A,B,C", help="scene variants to train on (default: all in the folder)")

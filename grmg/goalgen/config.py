@@ -95,16 +95,17 @@ class GoalGenConfig:
 
 
 # The named configs' parameterisation and sampling: the clean change predicted directly, and one DDIM
-# step from pure noise at light text guidance, which returns the model's estimate of the mean goal.
-# On fresh episodes of the held-out variant D that scored best on the changed region of every
-# setting of 1-4 steps tried, at ~1/15 of the cost of 10 steps at 7.5 / 2.5
+# step from pure noise without guidance (one forward), which returns the model's estimate of the mean
+# goal. On fresh episodes of the held-out variant D one step scored best on the changed region of every
+# setting of 1-4 steps tried; guidance 1.5 on the text gained 0.07 dB there for a second forward, so
+# the shipped setting is 1 / 1, at ~1/25 of the cost of 10 steps at 7.5 / 2.5
 # (benchmarks/results/goalgen_sampling_quality_D.md, goalgen_sampling_speed.md).
 _NAMED = {
     "target": "change",
     "prediction": "sample",
     "sample_steps": 1,
     "timestep_spacing": "trailing",
-    "text_guidance": 1.5,
+    "text_guidance": 1.0,
     "image_guidance": 1.0,
 }
 CONFIGS: dict[str, GoalGenConfig] = {
