@@ -18,7 +18,15 @@ from grmg.generation import GenerateConfig, generate
 from grmg.images import resize_square
 from grmg.policy import Policy, PolicyModel, get_config
 from grmg.policy.backbone import load_backbone, random_backbone, weights_path
-from grmg.policy.features import FeatureCache, FeatureWindows, FrameFeatures, Jitter, copy_jitters, encode
+from grmg.policy.features import (
+    FeatureCache,
+    FeatureWindows,
+    FrameFeatures,
+    Jitter,
+    copy_jitters,
+    encode,
+    fill_cache_parallel,
+)
 from grmg.policy.state import to_env_actions
 from grmg.policy.train_task import data_config
 
@@ -81,6 +89,22 @@ def test_feature_cache_computes_each_episode_once_with_consistent_copies(recordi
     jitter = copy_jitters(episode.meta, LITE.feature_copies)[1]
     np.testing.assert_array_equal(features["static"][1], encode(backbone, jitter.apply(frames)))
     assert copy_jitters(episode.meta, 2) == copy_jitters(episode.meta, 2) and jitter != Jitter()
+
+
+def test_feature_cache_filled_by_parallel_processes_equals_the_serial_one(recordings: Path, tmp_path: Path) -> None:
+    assert fill_cache_parallel(recordings, tmp_path / "parallel", LITE, jobs=2) == 2
+    files = sorted((tmp_path / "parallel").rglob("*"))
+    assert len([f for f in files if f.is_file()]) == 4  # two episodes x (static, wrist), no temp files left
+    serial = FeatureCache(tmp_path / "serial", LITE)
+    parallel = FeatureCache(tmp_path / "parallel", LITE)
+    for path in sorted(recordings.glob("*.mcap")):
+        episode = read_episode(path)
+        mine = parallel.load(path, episode.meta, len(episode))
+        for role, features in serial.load(path, episode.meta, len(episode)).items():
+            np.testing.assert_array_equal(mine[role], features)
+    assert sorted((tmp_path / "parallel").rglob("*")) == files  # every file was there already
+    with pytest.raises(ValueError, match="at least 1"):
+        fill_cache_parallel(recordings, tmp_path / "none", LITE, jobs=0)
 
 
 def test_feature_windows_serve_the_window_frames_and_goal_as_features(recordings: Path, tmp_path: Path) -> None:

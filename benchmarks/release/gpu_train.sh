@@ -7,7 +7,7 @@
 #    TORCH_SPEC, e.g. TORCH_SPEC=torch, to take the machine's own build),
 # 2. generates the shipped policy's training recipe (`grmg data generate --recipe policy`, the same
 #    episodes as the CPU default) split over JOBS processes (default: one per core),
-# 3. fills the backbone-feature cache with JOBS processes,
+# 3. fills the backbone-feature cache with JOBS processes (`--feature-jobs`) and
 # 4. trains the `gpu` policy configuration for STEPS steps (default 6000) on the GPU,
 # 5. exports the EMA weights as float16 to OUT/policy-gpu-fp16 and prints its size.
 # The CPU path never depends on this script; it only makes better weights when a GPU is lent.
@@ -43,12 +43,8 @@ PY
 xargs -P "$JOBS" -I{} sh -c '{} > /dev/null' < "$OUT/generate.cmds"
 python3 -m grmg.cli data stats "$DATA" | head -5
 
-seq 0 $((JOBS - 1)) | xargs -P "$JOBS" -I{} env OMP_NUM_THREADS=1 python3 -c "
-from grmg.policy.config import get_config
-from grmg.policy.features import FeatureCache, fill_cache
-fill_cache('$DATA', FeatureCache('$DATA/.cache/features', get_config('gpu')), {}, $JOBS, progress=False)"
-
-python3 -m grmg.cli train policy --data "$DATA" --out "$OUT/policy-gpu" --config gpu --steps "$STEPS" --device cuda
+python3 -m grmg.cli train policy --data "$DATA" --out "$OUT/policy-gpu" --config gpu --steps "$STEPS" --device cuda \
+  --feature-jobs "$JOBS"
 python3 - "$OUT" <<'PY'
 import sys
 from pathlib import Path

@@ -51,6 +51,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
             init=args.init,
             cache_dir=args.cache or default_cache_dir(args.data),
             progress=not args.quiet,
+            feature_jobs=args.feature_jobs,
         )
     except (TypeError, ValueError) as e:
         raise SystemExit(f"grmg train policy: {e}") from None
@@ -97,6 +98,14 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument("--no-text", action="store_true", help="ablation: goal image only, the text is never seen")
     p.add_argument("--no-goal-image", action="store_true", help="ablation: text only (GR-1-like)")
     p.add_argument("--cache", type=Path, metavar="DIR", help="decoded-frame cache (default DATA/.cache/frames)")
+    p.add_argument(
+        "--feature-jobs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="processes that compute the frozen backbone's feature cache before training (default 1; "
+        "a fresh data folder fills in minutes with one per core)",
+    )
     p.add_argument("--resume", action="store_true", help=RESUME_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     add_config_flags(p, presets=True)

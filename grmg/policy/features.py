@@ -19,8 +19,10 @@ by their bytes, so a closed-loop step encodes only its new frame, not the whole 
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import os
 from collections import OrderedDict
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -151,6 +153,22 @@ def fill_cache(folder: str | Path, cache: FeatureCache, shard: int = 0, shards: 
     for entry in tqdm(entries, desc=f"backbone features {shard + 1}/{shards}", unit="ep", disable=not progress):
         cache.load(entry.path, entry.meta, entry.frames)
     return len(entries)
+
+
+def _fill_shard(folder: str, features: str, config: PolicyConfig, shard: int, shards: int) -> int:
+    torch.set_num_threads(1)  # one core per process: the processes are the parallelism
+    return fill_cache(folder, FeatureCache(features, config), shard, shards, progress=False)
+
+
+def fill_cache_parallel(folder: str | Path, features: str | Path, config: PolicyConfig, jobs: int) -> int:
+    """``fill_cache`` split over ``jobs`` fresh processes (spawned, so no torch thread pool of this
+    one is inherited mid-use); the training loop then finds every file. Returns the episode count."""
+    if jobs < 1:
+        raise ValueError(f"feature jobs must be at least 1, got {jobs}")
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(jobs, mp_context=context) as pool:
+        shards = [pool.submit(_fill_shard, str(folder), str(features), config, j, jobs) for j in range(jobs)]
+        return sum(shard.result() for shard in shards)
 
 
 class FeatureWindows(Dataset):

@@ -32,7 +32,7 @@ from grmg.datasets import PolicyDataConfig, PolicyDataset, Selection
 from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
-from grmg.policy.features import FeatureCache, FeatureWindows
+from grmg.policy.features import FeatureCache, FeatureWindows, fill_cache_parallel
 from grmg.policy.inference import KIND, TASK_NAME
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.losses import policy_loss, training_forward
@@ -75,6 +75,7 @@ class PolicyTask(TrainTask):
     feature_dir: Path | None = None  # backbone-feature cache (configs with a backbone); None: DATA/.cache/features
     text_encoder: SentenceEncoder | None = None  # None: the frozen MiniLM on the CPU
     progress: bool = True  # bars while the backbone-feature cache is built (`--quiet` turns them off)
+    feature_jobs: int = 1  # processes that fill the backbone-feature cache before training (1: in this one)
 
     name = TASK_NAME
 
@@ -104,8 +105,10 @@ class PolicyTask(TrainTask):
             raise ValueError(f"{self.data}: no episodes with annotation {annotations} for stage {self.stage!r}")
         if not self.config.backbone:
             return ds
-        cache = FeatureCache(self.feature_dir or Path(self.data) / ".cache" / "features", self.config)
-        return FeatureWindows(ds, cache, progress=self.progress)
+        features = self.feature_dir or Path(self.data) / ".cache" / "features"
+        if self.feature_jobs > 1:
+            fill_cache_parallel(self.data, features, self.config, self.feature_jobs)
+        return FeatureWindows(ds, FeatureCache(features, self.config), progress=self.progress)
 
     def collate(self, samples: list[Any]) -> dict[str, Any]:
         batch = default_collate(samples)
@@ -126,7 +129,7 @@ _TINY = TrainConfig(steps=200, batch_size=8, lr=1e-3, warmup_steps=20, log_every
 TRAIN_PRESETS = {
     "tiny": _TINY,
     "tiny-lite0": _TINY,
-    "cpu": TrainConfig(steps=6000, batch_size=64, lr=1e-3, warmup_steps=300, log_every=50, ckpt_every=500),
+    "cpu": TrainConfig(steps=4000, batch_size=64, lr=1e-3, warmup_steps=300, log_every=50, ckpt_every=500),
     "cpu-vit": TrainConfig(steps=2000, batch_size=32, lr=1e-3, warmup_steps=200, log_every=25, ckpt_every=250),
     "gpu": TrainConfig(steps=50_000, batch_size=128, lr=1e-3, warmup_steps=2000, ckpt_every=2500, num_workers=8),
 }
