@@ -1,11 +1,12 @@
 """Closed-loop speed of the GR-MG agent on this machine: control steps per second with and without
 goal generation, where the time goes, and chains per hour.
 
-    MUJOCO_GL=egl python benchmarks/speed/agent_speed.py [--configs tiny,cpu] [--steps 60] [--chains 2] [--threads 1]
-        [--out STEM] [--quick]
+    MUJOCO_GL=egl python benchmarks/speed/agent_speed.py [--configs default,tiny,cpu] [--steps 60] [--chains 2]
+        [--threads 1] [--out STEM] [--quick]
 
-Models are untrained (speed does not depend on the weights): the policy and the goal generator of
-each named configuration, on the CPU. Every mode runs the real loop (simulator step, rendering both
+``default`` is the shipped agent: the checkpoints in grmg/pretrained/default with the sampling
+settings they store. The named configurations are untrained (speed does not depend on the weights):
+the policy and the goal generator of each, on the CPU. Every mode runs the real loop (simulator step, rendering both
 cameras at 128 px, resizing, the agent) on a free-form instruction for --steps steps:
 
 - ``goal every n``: the agent as evaluated, n = N - 1 = 6 (default) and n = N // 2 = 3;
@@ -17,7 +18,8 @@ Time is split into diffusion (``GoalGenerator.generate``), policy (``Policy.act`
 the default agent (an untrained agent fails its first subtask after 150 steps, which is what a
 chain costs at the low end) and extrapolated to a chain of five successful subtasks at the scripted
 expert's pace (its mean steps per chain on the same seeds).
-Writes benchmarks/results/agent_speed.{md,json} unless --out says otherwise.
+The "vs fixed goal" column is each mode's rate over the fixed-goal rate of the same configuration,
+measured in the same process. Writes benchmarks/results/agent_speed.{md,json} unless --out says otherwise.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from grmg.goalgen import GoalDiffusion, GoalGenerator
 from grmg.goalgen import get_config as goalgen_config
 from grmg.policy import Policy, PolicyModel
 from grmg.policy import get_config as policy_config
+from grmg.pretrained import resolve
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import run_subtask
@@ -68,7 +71,13 @@ class Timed:
 
 
 def models(name: str, goal_input: bool = True) -> tuple[Policy, GoalGenerator]:
+    """The shipped checkpoints for "default" (their goal-free twin untrained), else untrained models."""
     torch.manual_seed(0)
+    if name == "default":
+        policy = Policy.load(resolve(name, "policy"))
+        if not goal_input:
+            policy = Policy(PolicyModel(policy.config.with_(use_goal_image=False)))
+        return policy, GoalGenerator.from_checkpoint(resolve(name, "goalgen"), device="cpu")
     pc = policy_config(name).with_(use_goal_image=goal_input)
     return Policy(PolicyModel(pc)), GoalGenerator(GoalDiffusion(goalgen_config(name)), device="cpu")
 
@@ -124,7 +133,7 @@ MODES = (("goal every n=6 (N-1)", 6, True), ("goal every n=3 (N//2)", 3, True), 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--configs", default="tiny,cpu")
+    parser.add_argument("--configs", default="default,tiny,cpu", help="default (shipped) and/or named configs")
     parser.add_argument("--steps", type=int, default=60, help="timed control steps per mode")
     parser.add_argument("--chains", type=int, default=2, help="real chains timed per configuration")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the eval default is 1 per process)")
@@ -150,17 +159,22 @@ def main() -> None:
     lines = [
         "# GR-MG agent speed (closed loop, CPU)",
         "",
-        f"{args.threads} torch thread(s), cameras rendered at {IMAGE_SIZE} px, untrained weights, "
+        f"{args.threads} torch thread(s), cameras rendered at {IMAGE_SIZE} px, `default`: the shipped checkpoints, "
+        "the named configs: untrained weights, "
         f"{args.steps} timed steps per mode; load average at the end {meta['load_avg'][0]:.1f} on "
         f"{meta['cpu_count']} cores (shared machine). `python benchmarks/speed/agent_speed.py`",
         "",
-        "| config | mode | steps/s | ms/step | goals | ms/goal | policy ms/step | diffusion | policy | sim+rest |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| config | mode | steps/s | vs fixed goal | ms/step | goals | ms/goal | policy ms/step | diffusion | policy "
+        "| sim+rest |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, row in rows.items():
+        fixed = row["modes"]["fixed goal (n=0)"]["steps_per_s"]
         for label, r in row["modes"].items():
+            r["vs_fixed_goal"] = r["steps_per_s"] / fixed
             lines.append(
-                f"| {name} | {label} | {r['steps_per_s']:.1f} | {r['ms_per_step']:.1f} | {r['goals']} | "
+                f"| {name} | {label} | {r['steps_per_s']:.1f} | {r['vs_fixed_goal']:.2f} | {r['ms_per_step']:.1f} | "
+                f"{r['goals']} | "
                 f"{r['ms_per_goal']:.1f} | {r['ms_policy_per_step']:.1f} | {100 * r['share_diffusion']:.0f}% | "
                 f"{100 * r['share_policy']:.0f}% | {100 * r['share_rest']:.0f}% |"
             )

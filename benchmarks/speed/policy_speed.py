@@ -63,8 +63,9 @@ def act_ms(name: str, data: Path, calls: int) -> dict[str, float]:
     policy = Policy(PolicyTask(data, cfg).build_model(), device="cpu")
     episode = read_episode(min(data.glob("*.mcap")))
     size, h = cfg.input_size, cfg.history
-    static, wrist = (np.stack([resize_square(f, size) for f in episode.images[c][:h]]) for c in ("static", "wrist"))
-    goal = resize_square(episode.images["static"][-1], size)
+    keep = (lambda f: f) if size is None else (lambda f: resize_square(f, size))
+    static, wrist = (np.stack([keep(f) for f in episode.images[c][:h]]) for c in ("static", "wrist"))
+    goal = keep(episode.images["static"][-1])
     out = {}
     for key, t in (("act_ms_full", h), ("act_ms_first", 1)):
         args = (static[:t], wrist[:t], episode.states[:t], "open the drawer", goal)

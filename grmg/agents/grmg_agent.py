@@ -26,6 +26,7 @@ import numpy as np
 
 from grmg.agents.ensemble import TemporalEnsemble
 from grmg.images import resize_square
+from grmg.sim.cameras import CAMERAS
 from grmg.sim.env import Observation, TabletopEnv
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import run_subtask
@@ -92,7 +93,7 @@ class AgentState:
     chunk: np.ndarray | None = None  # the latest predicted (k, 7) chunk
     action: np.ndarray | None = None  # the action executed at the latest step
     total_generations: int = 0  # over every subtask
-    history: deque = field(default_factory=deque)  # (static, wrist, state) at the policy's resolution
+    history: deque = field(default_factory=deque)  # (static, wrist, state); frames as rendered with a backbone
 
 
 def oracle_goal(env: TabletopEnv, task: Task, instruction: str, seed: int) -> np.ndarray:
@@ -116,7 +117,8 @@ class GRMGAgent:
             raise ValueError("this policy takes a goal image: the agent needs a goal generator")
         self.goal_offset = int(goalgen.config.goal_offset[0]) if goalgen is not None else 0
         self.interval = regeneration_interval(settings, self.goal_offset) if self.uses_goal else 0
-        self._blank_goal = np.zeros((pc.input_size, pc.input_size, 3), np.uint8)
+        blank = pc.goal_size if pc.backbone else pc.image_size
+        self._blank_goal = np.zeros((blank, blank, 3), np.uint8)
         self._ensemble = TemporalEnsemble(pc.chunk, settings.ensemble_decay) if settings.temporal_ensemble else None
         self.state = AgentState(history=deque(maxlen=pc.history))
 
@@ -143,8 +145,8 @@ class GRMGAgent:
         if "static" not in obs.images or "wrist" not in obs.images:
             raise ValueError("the GR-MG agent needs rendered observations (EnvConfig(render=True))")
         size = self.policy.config.input_size
-        s.history.append((resize_square(obs.images["static"], size), resize_square(obs.images["wrist"], size),
-                          obs.state_vector()))  # fmt: skip
+        static, wrist = (obs.images[c] if size is None else resize_square(obs.images[c], size) for c in CAMERAS)
+        s.history.append((static, wrist, obs.state_vector()))
         s.generated_now = self.uses_goal and (s.step % self.interval == 0 if self.interval else s.step == 0)
         if s.generated_now:
             self._generate(obs.images["static"])

@@ -128,10 +128,12 @@ class PolicyConfig(JsonConfig):
             raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
 
     @property
-    def input_size(self) -> int:
-        """The camera resolution an agent should keep its frames at: the largest the model reads
-        (with a backbone each camera is resized to its own size from this)."""
-        return max(self.static_size, self.wrist_size, self.goal_size) if self.backbone else self.image_size
+    def input_size(self) -> int | None:
+        """The camera resolution an agent should keep its frames at: the ViT's ``image_size``; None
+        with a backbone, which resizes each camera from the frame as rendered straight to its own
+        size, as the feature cache does from the recorded frames (resizing to the largest size first
+        would blur the smaller ones differently from training)."""
+        return None if self.backbone else self.image_size
 
     def with_(self, **changes: Any) -> PolicyConfig:
         return dataclasses.replace(self, **changes)
