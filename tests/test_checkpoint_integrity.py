@@ -142,6 +142,19 @@ def test_resume_skips_a_corrupt_newest_checkpoint(tmp_path: Path, capsys, damage
     load_checkpoint(step_dir(run, 10))  # the retrained step 10 replaced it and is intact
 
 
+def test_checkpoints_set_aside_are_bounded_by_keep_checkpoints(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    config = toy_config(steps=20, keep_checkpoints=2)
+    Trainer(ToyRegression(), config, run, progress=False).fit()
+    aside = run / "checkpoints" / "unusable"
+    for step in (20, 15, 10):  # three resumes, each finding the newest checkpoint damaged
+        for gone in range(step + 5, 21, 5):
+            shutil.rmtree(step_dir(run, gone), ignore_errors=True)
+        flip_one_bit(step_dir(run, step) / "model.safetensors")
+        Trainer(ToyRegression(), toy_config(steps=step, keep_checkpoints=2), run, progress=False).fit(resume=True)
+    assert sorted(p.name for p in aside.iterdir()) == ["step_00000010", "step_00000015"]  # the latest two set aside
+
+
 def test_resume_with_no_intact_checkpoint_starts_over(tmp_path: Path, capsys) -> None:
     run = tmp_path / "run"
     Trainer(ToyRegression(), toy_config(steps=5), run, progress=False).fit()

@@ -10,6 +10,7 @@ samples and checkpoints); see grmg/train/launch.py.
 from __future__ import annotations
 
 import math
+import os
 import random
 import shutil
 import sys
@@ -217,7 +218,9 @@ class Trainer:
 
     def _set_aside(self, folders: list[Path], warn: Callable[[str], None]) -> None:
         """Move checkpoints a resume skipped out of the run's list, so pruning counts only usable ones
-        (the resumed one is never pruned for them) and they stay for inspection."""
+        (the resumed one is never pruned for them) and they stay for inspection: those of this resume
+        and the most recently set aside others, ``keep_checkpoints`` in all, so that resume after
+        resume of a flaky disk cannot fill it."""
         if not folders:
             return
         aside = self.run_dir / CHECKPOINTS / UNUSABLE
@@ -225,6 +228,10 @@ class Trainer:
         for folder in folders:
             shutil.rmtree(aside / folder.name, ignore_errors=True)  # one set aside by an earlier resume
             folder.rename(aside / folder.name)
+            os.utime(aside / folder.name)  # when it was set aside: what "newest" means here
+        by_age = sorted(aside.iterdir(), key=lambda p: p.stat().st_mtime_ns)
+        for old in by_age[: -max(self.config.keep_checkpoints, len(folders))]:
+            shutil.rmtree(old, ignore_errors=True)
         warn(f"resume: moved {len(folders)} unusable checkpoint(s) to {aside}")
 
     def _log(self, info: DistInfo, step: int, lr: float, interval: _Interval, bar: tqdm) -> None:
