@@ -93,7 +93,7 @@ def main() -> None:
         + "the thread's CPU time is close to what an unshared core takes. Baseline: "
         f"{BASELINE.name} (the setting shipped before few-step sampling), measured in the same rounds."
     )
-    save(args.out, markdown_table(title, headers, table) + "\n" + note,
+    save(args.out, markdown_table(title, headers, table) + "\n" + note + "\n",
          {"settings": settings(args), "load_before": load_before, "load_after": load_after, "rows": rows})  # fmt: skip
 
 

@@ -84,7 +84,7 @@ def render(results: dict) -> str:
         f"{cf['n']} frames of `{s['data']}`{made}, split {s['split']}, {cc['n']} of them with a changed region "
         f"(on average {100 * cc['pixel_fraction']:.1f}% of their pixels). PSNR in dB of the mean MSE over frames; "
         f"SSIM on the changed region is the SSIM map's mean over its pixels. Goal generator `{s['goalgen']}`, "
-        f"noise seed {results['eval_seed']} + batch index, as `grmg eval --goal-images` uses."
+        f"noise seed {results['eval_seed']} + batch index, as `grmg eval --goal-images` uses.\n"
     )
     return markdown_table("Goal images per sampling setting: full frame and changed region", header, rows) + "\n" + note
 
