@@ -77,7 +77,7 @@ NOT_MEASURED = (
 )
 
 # Not speed or size: quality figures with their own results files, listed so that nobody looks here.
-QUALITY = ("expert_success.md", "expert_success_hand.md", "policy_learning.md", "goalgen_cpu_quality.md")
+QUALITY = ("expert_success.md", "expert_success_hand.md", "agent_tasks.md", "goalgen_cpu_quality.md")
 
 
 @dataclass

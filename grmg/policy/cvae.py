@@ -6,7 +6,7 @@ step's [ACT] feature and proposes a posterior ``N(mu, sigma^2)`` over a latent z
 (feature, z) to the chunk, and a KL term pulls the posterior towards N(0, I). At inference there is
 no chunk to encode and z = 0, the prior's mean, which gives one deterministic chunk.
 
-Why the KL collapses (to ~1e-4, benchmarks/results/policy_learning.md) on the scripted expert's data,
+Why the KL collapses (to ~3e-7 nats, benchmarks/results/policy_kl_play.md) on the scripted expert's data,
 and why that is expected rather than a bug: z earns its KL only by predicting what the [ACT] feature
 cannot. The expert is a deterministic controller of the scene state, and what varies between its
 episodes (speed, approach height) is visible in the h observed steps, so the chunk is almost a
