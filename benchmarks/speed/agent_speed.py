@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 
 import numpy as np
 import torch
-from report import RESULTS, add_out_option, parse_args, save
+from report import RESULTS, add_out_option, parse_args, save, settings
 
 from grmg.agents.grmg_agent import GRMGAgent, GRMGSettings
 from grmg.evaluation.chains import evaluate
@@ -170,7 +170,7 @@ def main() -> None:
         c = row["chains"]
         lines.append(f"| {name} | {c['measured_chains_per_hour']:.0f} | {c['measured_steps']} | "
                      f"{c['successful_chains_per_hour']:.0f} ({c['successful_chain_steps']:.0f} steps) |")  # fmt: skip
-    save(args.out, "\n".join(lines) + "\n", {"meta": meta, "configs": rows})
+    save(args.out, "\n".join(lines) + "\n", {"settings": settings(args), "meta": meta, "configs": rows})
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
-from report import RESULTS, add_out_option, parse_args, save
+from report import RESULTS, add_out_option, parse_args, save, settings
 
 from grmg.generation import GenerateConfig, generate
 
@@ -61,7 +61,7 @@ def main() -> None:
             f"{share['sim_s']:.0f} | {share['render_s']:.0f} | {share['write_s']:.0f} | {r['kb_per_frame']:.1f} |"
         )
     md = "\n".join(lines) + "\n\nsim = physics, IK, expert and unrecorded setup steps, scene construction.\n"
-    save(args.out, md, {"image_size": args.image_size, "rows": rows})
+    save(args.out, md, {"settings": settings(args), "image_size": args.image_size, "rows": rows})
 
 
 if __name__ == "__main__":
