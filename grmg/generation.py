@@ -56,6 +56,7 @@ from grmg.sim.tasks import TASKS, facts_from_world, sample_chain
 from grmg.sim.variants import TRAIN_VARIANTS, VARIANTS
 
 ATTEMPTS_PER_EPISODE = 20  # seeds tried for one episode before giving up on its task and variant
+MAX_ACTION_NOISE = 0.05  # m per step: the expert's largest step; more noise than that is no demonstration
 # What each embodiment may record; the first is its default for expert episodes.
 EMBODIMENT_ANNOTATIONS = {"arm": ("full", "no_text", "no_action"), "hand": ("no_action",)}
 
@@ -80,6 +81,7 @@ class GenerateConfig:
     image_size: int = 128
     keep_failures: bool = False
     max_steps: int = DEFAULT_MAX_STEPS  # control steps allowed per task (setup tasks too)
+    action_noise: float = 0.0  # m per step added to what the arm executes, not to what is recorded (DART)
 
     def resolved(self) -> GenerateConfig:
         """A validated copy with the default annotation filled in; ValueError names the bad option."""
@@ -101,6 +103,10 @@ class GenerateConfig:
             raise ValueError(f"unknown embodiment {self.embodiment!r}; choose one of {choices}")
         if self.chains and (self.play or self.embodiment == "hand"):
             raise ValueError("--chains records labelled arm episodes: it does not combine with --play or the hand")
+        if self.action_noise and (self.chains or self.play or self.embodiment == "hand"):
+            raise ValueError("--action-noise perturbs single-task arm demonstrations: not --chains, --play or the hand")
+        if not 0 <= self.action_noise <= MAX_ACTION_NOISE:
+            raise ValueError(f"--action-noise must be 0..{MAX_ACTION_NOISE} m per step; got {self.action_noise}")
         if self.chains and self.chain_length < 1:
             raise ValueError(f"--chain-length must be at least 1; got {self.chain_length}")
         if self.chains and self.tasks != tuple(TASKS):
@@ -284,7 +290,8 @@ def _record(
                 success = None
             else:
                 task = TASKS[plan.task]
-                success = demonstrate(env, task, plan.seed, on_step=recorder, max_steps=config.max_steps).success
+                result = demonstrate(env, task, plan.seed, recorder, config.max_steps, config.action_noise)
+                success = result.success
             if success is False and not config.keep_failures:
                 writer.discard()
                 report.failures_discarded += 1

@@ -16,6 +16,7 @@ import pytest
 from grmg.cli import main
 from grmg.episodes import read_episode
 from grmg.generation import GenerateConfig, GenerationError, generate, plan_episode, policy_recipe
+from grmg.sim.perturb import ActionNoise
 from grmg.sim.tasks import TASKS
 
 FAST_TASKS = ("open_drawer", "turn_on_light", "lift_red_block")
@@ -66,6 +67,31 @@ def test_same_seed_gives_identical_episodes(full, tmp_path):
         for cam in a.images:
             np.testing.assert_array_equal(a.images[cam], b.images[cam])
     assert other[0].meta.seed != first[0].meta.seed
+
+
+def test_action_noise_perturbs_what_is_executed_and_records_the_experts_actions(full, tmp_path):
+    """DART: the arm is pushed off the expert's path, the expert's corrections are what is stored."""
+    _, clean = full
+    noisy = _generate(tmp_path, episodes=3, tasks=FAST_TASKS, variants=("A", "B"), seed=5, action_noise=0.02)
+    for a, b in zip(clean, noisy, strict=True):
+        assert b.meta.success and b.meta.seed == a.meta.seed and b.meta.task == a.meta.task
+        np.testing.assert_array_equal(a.states[0], b.states[0])  # the same reset
+        assert not np.allclose(a.states[1, :3], b.states[1, :3], atol=1e-3)  # then off the clean path
+        # The recorded actions are the expert's: its moves saturate at its speed, noise would not.
+        assert np.abs(b.actions[:, :3]).max() <= 0.045 + 1e-6
+    again = _generate(tmp_path / "again", episodes=1, tasks=FAST_TASKS, variants=("A", "B"), seed=5, action_noise=0.02)
+    np.testing.assert_array_equal(again[0].states, noisy[0].states)  # the noise derives from the seed
+
+
+def test_action_noise_is_correlated_has_the_asked_spread_and_leaves_the_gripper() -> None:
+    noise = ActionNoise(0.01, np.random.default_rng(0))
+    action = np.array([0.01, 0, 0, 0, 0, 0, 1.0])
+    drawn = np.array([noise(action) - action for _ in range(4000)])
+    assert np.all(drawn[:, 3:] == 0)  # rotation and gripper untouched
+    assert 0.009 < drawn[:, :3].std() < 0.011
+    assert np.corrcoef(drawn[1:, 0], drawn[:-1, 0])[0, 1] > 0.6  # a drift, not white jitter
+    with pytest.raises(ValueError, match="finite std >= 0"):
+        ActionNoise(-1.0, np.random.default_rng(0))
 
 
 def test_no_text_and_no_action_keep_what_their_annotation_says(tmp_path):
@@ -176,6 +202,8 @@ def test_tasks_and_variants_cycle_evenly():
         (["--chains", "--play"], "--chains records labelled arm episodes"),
         (["--chains", "--tasks", "open_drawer"], "--tasks does not apply to --chains"),
         (["--episodes", "0"], "--episodes must be at least 1"),
+        (["--chains", "--action-noise", "0.01"], "--action-noise perturbs single-task arm demonstrations"),
+        (["--action-noise", "0.5"], "--action-noise must be 0..0.05 m per step; got 0.5"),
     ],
 )
 def test_cli_rejects_bad_options_clearly(tmp_path, args, message):

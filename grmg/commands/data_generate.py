@@ -64,6 +64,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
                 image_size=args.image_size,
                 keep_failures=args.keep_failures,
                 max_steps=args.max_steps,
+                action_noise=args.action_noise,
             )
         ]
     for config in configs:
@@ -142,5 +143,13 @@ def register(data_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--image-size", type=int, default=128, metavar="PX", help="camera image size (default 128)")
     p.add_argument("--keep-failures", action="store_true", help="also write failed demonstrations (success=false)")
     p.add_argument("--max-steps", type=int, default=150, metavar="N", help="control steps per task (default 150)")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="correlated noise (m per step) added to what the arm executes while the expert's own actions are "
+        "recorded, so the demonstrations show recoveries (DART; default 0)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)

@@ -8,10 +8,15 @@ go through here, so the success we report is the success of the demonstrations w
 
 from __future__ import annotations
 
+import numpy as np
+
 from grmg.sim.env import TabletopEnv
 from grmg.sim.expert import ExpertAgent
+from grmg.sim.perturb import ActionNoise
 from grmg.sim.runner import DEFAULT_MAX_STEPS, StepCallback, SubtaskResult, run_subtask
 from grmg.sim.tasks import Task, facts_from_world, plan_to
+
+NOISE_STREAM = 7  # the perturbation's random stream, apart from the reset's and the expert's
 
 
 class SetupFailed(RuntimeError):
@@ -40,6 +45,10 @@ def demonstrate(
     seed: int,
     on_step: StepCallback | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
+    action_noise: float = 0.0,
 ) -> SubtaskResult:
+    """The expert doing ``task`` after ``prepare``; with ``action_noise`` (metres per step) the arm
+    executes perturbed actions while ``on_step`` sees the expert's own (``grmg.sim.perturb``)."""
     agent = prepare(env, task, seed, max_steps)
-    return run_subtask(env, agent, task, max_steps=max_steps, on_step=on_step)
+    noise = ActionNoise(action_noise, np.random.default_rng([seed, NOISE_STREAM])) if action_noise else None
+    return run_subtask(env, agent, task, max_steps=max_steps, on_step=on_step, perturb=noise)

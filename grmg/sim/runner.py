@@ -48,10 +48,13 @@ def run_subtask(
     max_steps: int = DEFAULT_MAX_STEPS,
     on_step: StepCallback | None = None,
     obs: Observation | None = None,
+    perturb: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> SubtaskResult:
     """Let ``agent`` act until the task's success predicate holds or ``max_steps`` pass.
     ``on_step(obs, action)`` sees every observation with the action taken from it. Without a task
-    the instruction is required and the run always lasts ``max_steps`` (and does not succeed)."""
+    the instruction is required and the run always lasts ``max_steps`` (and does not succeed).
+    ``perturb`` turns the agent's action into the one executed (``grmg.sim.perturb``); ``on_step``
+    still sees the agent's own."""
     if task is None and not instruction:
         raise ValueError("run_subtask needs a task or an instruction")
     instruction = instruction or task.instructions[0]  # type: ignore[union-attr]
@@ -63,7 +66,7 @@ def run_subtask(
         action = agent.act(obs)
         if on_step is not None:
             on_step(obs, action)
-        obs = env.step(action)
+        obs = env.step(action if perturb is None else perturb(action))
         if task is not None and task.success(start, env.world_state()):
             return SubtaskResult(name, instruction, True, step)
     return SubtaskResult(name, instruction, False, max_steps)
