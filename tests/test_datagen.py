@@ -76,20 +76,24 @@ def test_action_noise_perturbs_what_is_executed_and_records_the_experts_actions(
     for a, b in zip(clean, noisy, strict=True):
         assert b.meta.success and b.meta.seed == a.meta.seed and b.meta.task == a.meta.task
         np.testing.assert_array_equal(a.states[0], b.states[0])  # the same reset
-        assert not np.allclose(a.states[1, :3], b.states[1, :3], atol=1e-3)  # then off the clean path
+        n = min(len(a), len(b))
+        assert not np.allclose(a.states[:n, :3], b.states[:n, :3], atol=1e-3)  # then off the clean path
         # The recorded actions are the expert's: its moves saturate at its speed, noise would not.
         assert np.abs(b.actions[:, :3]).max() <= 0.045 + 1e-6
     again = _generate(tmp_path / "again", episodes=1, tasks=FAST_TASKS, variants=("A", "B"), seed=5, action_noise=0.02)
     np.testing.assert_array_equal(again[0].states, noisy[0].states)  # the noise derives from the seed
 
 
-def test_action_noise_is_correlated_has_the_asked_spread_and_leaves_the_gripper() -> None:
+def test_action_noise_comes_in_pushes_of_the_asked_size_and_leaves_the_gripper() -> None:
     noise = ActionNoise(0.01, np.random.default_rng(0))
     action = np.array([0.01, 0, 0, 0, 0, 0, 1.0])
     drawn = np.array([noise(action) - action for _ in range(4000)])
     assert np.all(drawn[:, 3:] == 0)  # rotation and gripper untouched
-    assert 0.009 < drawn[:, :3].std() < 0.011
-    assert np.corrcoef(drawn[1:, 0], drawn[:-1, 0])[0, 1] > 0.6  # a drift, not white jitter
+    pushed = np.any(drawn[:, :3] != 0, axis=1)
+    assert 0.1 < pushed.mean() < 0.35  # pushes now and then, not noise on every step
+    assert 0.008 < drawn[pushed, :3].std() < 0.012
+    starts = np.flatnonzero(pushed[1:] & ~pushed[:-1]) + 1
+    assert all(np.array_equal(drawn[i], drawn[i + 2]) for i in starts[:-1])  # one offset for a whole push
     with pytest.raises(ValueError, match="finite std >= 0"):
         ActionNoise(-1.0, np.random.default_rng(0))
 
