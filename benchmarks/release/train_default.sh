@@ -8,11 +8,9 @@
 #    model card scores,
 # 2. the `cpu` policy (its preset steps and batch), the backbone-feature cache filled by JOBS
 #    processes first (default: one per core),
-# 3. 600 more demonstrations (30 per task) whose executed actions get pushes (`--action-noise`), so
-#    the data shows recoveries, and the policy fine-tuned on everything from step 2's weights,
-# 4. the agent study (benchmarks/studies/agent_tasks.py: single tasks on A and D, chains on D, next to
+# 3. the agent study (benchmarks/studies/agent_tasks.py: single tasks on A and D, chains on D, next to
 #    the replay, random and expert rows) on that policy and the shipped goal generator,
-# 5. the export into grmg/pretrained/default with its model card (benchmarks/release/ship_default.py).
+# 4. the export into grmg/pretrained/default with its model card (benchmarks/release/ship_default.py).
 # Every step skips what WORK already holds (generation skips written episodes, the training resumes,
 # the study reuses its reports), so an interrupted run continues where it stopped.
 set -euo pipefail
@@ -25,22 +23,12 @@ mkdir -p "$WORK"
 grmg data generate --out "$WORK/data" --recipe policy --seed 1000 --quiet
 grmg data generate --out "$WORK/D" --variants D --episodes 40 --seed 777 --quiet
 
-train() {  # OUT, then extra flags; resumes a run that holds checkpoints
-  local out=$1 resume=()
-  shift
-  [ -d "$out/checkpoints" ] && resume=(--resume)
-  grmg train policy --data "$WORK/data" --out "$out" --config cpu --feature-jobs "$JOBS" --quiet "${resume[@]}" "$@"
-}
-train "$WORK/policy-base"
-[ -f "$WORK/policy-base/pushes.done" ] || {
-  grmg data generate --out "$WORK/data" --episodes 300 --seed 4000 --action-noise 0.015 --quiet
-  grmg data generate --out "$WORK/data" --episodes 300 --seed 4001 --action-noise 0.015 --quiet
-  touch "$WORK/policy-base/pushes.done"
-}
-train "$WORK/policy" --init "$WORK/policy-base" --steps 1500 --lr 5e-4 --warmup-steps 100
+RESUME=()
+[ -d "$WORK/policy/checkpoints" ] && RESUME=(--resume)
+grmg train policy --data "$WORK/data" --out "$WORK/policy" --config cpu --feature-jobs "$JOBS" --quiet "${RESUME[@]}"
 
 python3 benchmarks/studies/agent_tasks.py --policy "$WORK/policy" --workers "$JOBS" --work "$WORK/agent_tasks"
 python3 benchmarks/release/ship_default.py --policy "$WORK/policy" --data "$WORK/D" --split all --chains 0 \
   --study benchmarks/results/agent_tasks.json \
-  --data-command "grmg data generate --out DATA --recipe policy --seed 1000; then, after the first training run, grmg data generate --out DATA --episodes 300 --seed S --action-noise 0.015 for S = 4000, 4001; grmg data generate --out D --variants D --episodes 40 --seed 777" \
-  --policy-command "OMP_NUM_THREADS=1 grmg train policy --data DATA --out BASE --config cpu, then the same with --out RUN --init BASE --steps 1500 --lr 5e-4 --warmup-steps 100 on the grown folder"
+  --data-command "grmg data generate --out DATA --recipe policy --seed 1000; grmg data generate --out D --variants D --episodes 40 --seed 777" \
+  --policy-command "OMP_NUM_THREADS=1 grmg train policy --data DATA --out RUN --config cpu --feature-jobs $JOBS"
