@@ -73,12 +73,14 @@ def test_action_noise_perturbs_what_is_executed_and_records_the_experts_actions(
     """DART: the arm is pushed off the expert's path, the expert's corrections are what is stored."""
     _, clean = full
     noisy = _generate(tmp_path, episodes=3, tasks=FAST_TASKS, variants=("A", "B"), seed=5, action_noise=0.02)
-    for a, b in zip(clean, noisy, strict=True):
-        assert b.meta.success and b.meta.seed == a.meta.seed and b.meta.task == a.meta.task
+    same_reset = [(a, b) for a, b in zip(clean, noisy, strict=True) if a.meta.seed == b.meta.seed]
+    assert same_reset  # (a pushed demonstration that fails is retried from the next seed, like any other)
+    for a, b in same_reset:
+        assert b.meta.success and b.meta.task == a.meta.task
         np.testing.assert_array_equal(a.states[0], b.states[0])  # the same reset
         n = min(len(a), len(b))
         assert not np.allclose(a.states[:n, :3], b.states[:n, :3], atol=1e-3)  # then off the clean path
-        # The recorded actions are the expert's: its moves saturate at its speed, noise would not.
+    for b in noisy:  # the recorded actions are the expert's: its moves saturate at its speed, pushes would not
         assert np.abs(b.actions[:, :3]).max() <= 0.045 + 1e-6
     again = _generate(tmp_path / "again", episodes=1, tasks=FAST_TASKS, variants=("A", "B"), seed=5, action_noise=0.02)
     np.testing.assert_array_equal(again[0].states, noisy[0].states)  # the noise derives from the seed
