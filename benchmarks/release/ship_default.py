@@ -59,6 +59,15 @@ def training_command(run: str, kind: str) -> dict:
     }
 
 
+def with_study(card: dict, study: str) -> dict:
+    """The card with an agent_tasks.json (and its table) of benchmarks/studies/agent_tasks.py."""
+    card = {**card, "study": json.loads(Path(study).read_text())}
+    first_grmg_run = next(iter(card["study"].get("grmg", {}).values()), {})
+    card["agent_settings"] = card.get("agent_settings") or first_grmg_run.get("settings", {}).get("agent", {})
+    card["study_table"] = Path(study).with_suffix(".md").read_text()
+    return card
+
+
 def chain_row(name: str, report: dict, wall: float) -> dict:
     return {
         "agent": name,
@@ -155,13 +164,22 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=1, help="grmg eval --workers (default 1)")
     ap.add_argument("--reading", default="", help="a paragraph interpreting the results, for the card")
     ap.add_argument("--out", default=str(ROOT / "default"), help="where the shipped folder goes")
-    ap.add_argument("--card-only", action="store_true", help="only rewrite MODEL_CARD.md from eval.json (+ --reading)")
+    ap.add_argument(
+        "--card-only",
+        action="store_true",
+        help="only rewrite MODEL_CARD.md from eval.json (and any --reading, --study, --*-command given)",
+    )
     args = ap.parse_args()
 
     out = Path(args.out)
     if args.card_only:
         card = json.loads((out / "eval.json").read_text())
         card["reading"] = args.reading or card["reading"]
+        card["data_command"] = args.data_command or card["data_command"]
+        for kind in ("policy", "goalgen"):
+            card["commands"][kind] = getattr(args, f"{kind}_command") or card["commands"][kind]
+        if args.study:
+            card = portable(with_study(card, args.study), out)
         (out / "eval.json").write_text(json.dumps(card, indent=1))
         (out / "MODEL_CARD.md").write_text(markdown(card))
         return 0
@@ -215,10 +233,7 @@ def main() -> int:
         "reading": args.reading,
     }
     if args.study:
-        card["study"] = json.loads(Path(args.study).read_text())
-        first_grmg_run = next(iter(card["study"].get("grmg", {}).values()), {})
-        card["agent_settings"] = agent_settings or first_grmg_run.get("settings", {}).get("agent", {})
-        card["study_table"] = Path(args.study).with_suffix(".md").read_text()
+        card = with_study(card, args.study)
     card = portable(card, *folders)
     (out / "eval.json").write_text(json.dumps(card, indent=1))
     (out / "MODEL_CARD.md").write_text(markdown(card))
