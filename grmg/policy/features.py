@@ -122,10 +122,15 @@ class FeatureCache:
         key = cache_key(meta, length, self.sizes[role])
         return self.folder / self.name / f"{key}.{camera}.{self.copies}x.npy"
 
+    def missing(self, meta: EpisodeMeta, length: int) -> dict[Path, str]:
+        """The feature files of an episode that are not on disk yet, each with the role it serves."""
+        targets = {role: self._path(meta, length, role) for role in self.sizes}
+        return {target: role for role, target in targets.items() if not target.exists()}
+
     def load(self, path: Path, meta: EpisodeMeta, length: int) -> dict[str, np.ndarray]:
         """role -> features of the episode at ``path``, computing and writing any that are missing."""
         targets = {role: self._path(meta, length, role) for role in self.sizes}
-        missing = {targets[role]: role for role in self.sizes if not targets[role].exists()}
+        missing = self.missing(meta, length)
         if missing:
             self._compute(path, meta, {role: target for target, role in missing.items()})
         arrays = {target: np.load(target, mmap_mode="r") for target in set(targets.values())}

@@ -106,9 +106,10 @@ class PolicyTask(TrainTask):
         if not self.config.backbone:
             return ds
         features = self.feature_dir or Path(self.data) / ".cache" / "features"
-        if self.feature_jobs > 1:
-            fill_cache_parallel(self.data, features, self.config, self.feature_jobs)
-        return FeatureWindows(ds, FeatureCache(features, self.config), progress=self.progress)
+        cache = FeatureCache(features, self.config)
+        if self.feature_jobs > 1 and any(cache.missing(ep.meta, ep.length) for ep in ds.episodes):
+            fill_cache_parallel(self.data, features, self.config, self.feature_jobs)  # no processes for a full cache
+        return FeatureWindows(ds, cache, progress=self.progress)
 
     def collate(self, samples: list[Any]) -> dict[str, Any]:
         batch = default_collate(samples)
