@@ -12,8 +12,8 @@ held-out action loss (SmoothL1 of the scaled arm actions, BCE of the gripper; z 
 fully-annotated demonstrations from resets never used for training, plus the held-out future-frame
 and progress losses, and the same action loss on the training demonstrations (the memorisation gap).
 The model is a reduced `cpu-vit` configuration (SMALL below: 32 px, h = 4) so that the whole run fits
-about 30 minutes of one torch thread; the training loop is the shared Trainer, run through
-`PolicyTask` because the CLI offers only the named sizes.
+about 30 minutes of one torch thread; the training loop is the shared Trainer, run in process
+through `PolicyTask`, so the held-out losses are scored on the model in hand.
 """
 
 from __future__ import annotations
