@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from grmg.cli import main as cli_main
 from grmg.datasets import PolicyDataset
@@ -52,7 +53,7 @@ def test_backbone_loads_only_the_packaged_imagenet_weights(backbone, tmp_path: P
     copy = tmp_path / "efficientnet-lite0-57934424.pth"
     shutil.copy(weights_path(), copy)
     with pytest.raises(ValueError, match="loads only the packaged ImageNet weights"):
-        load_backbone(copy)
+        load_backbone(path=copy)
     images = torch.randint(0, 256, (2, 3, 64, 64), dtype=torch.uint8)
     with torch.no_grad():
         features = backbone(images)
@@ -60,6 +61,33 @@ def test_backbone_loads_only_the_packaged_imagenet_weights(backbone, tmp_path: P
         assert not torch.allclose(features, random_backbone()(images))
     with pytest.raises(TypeError, match="uint8"):
         backbone(images.float())
+
+
+def test_the_stride8_cut_is_the_first_stages_of_the_same_network(backbone, recordings: Path, tmp_path: Path) -> None:
+    s8 = load_backbone("efficientnet-lite0-s8")
+    assert len(s8._blocks) == 5 and len(backbone._blocks) == 11
+    images = torch.randint(0, 256, (2, 3, 64, 64), dtype=torch.uint8)
+    with torch.no_grad():
+        x = F.relu6(backbone._bn0(backbone._conv_stem((images.float() - 127.0) / 128.0)))
+        for block in backbone._blocks[:5]:
+            x = block(x)
+        assert s8(images).shape == (2, 40, 8, 8)
+        torch.testing.assert_close(s8(images), x)  # the same weights, stopped after stage 3
+    with pytest.raises(ValueError, match="unknown backbone 'efficientnet-lite0-s4'"):
+        load_backbone("efficientnet-lite0-s4")
+    config = LITE.with_(backbone="efficientnet-lite0-s8")
+    cache = FeatureCache(tmp_path / "features", config)
+    path = sorted(recordings.glob("*.mcap"))[0]
+    episode = read_episode(path)
+    features = cache.load(path, episode.meta, len(episode))
+    assert features["static"].shape == (config.feature_copies, len(episode), 40, 4, 4)
+    assert all("efficientnet-lite0-s8-v1" in str(p) for p in (tmp_path / "features").rglob("*.npy"))
+    model = PolicyModel(config).eval()  # the encoder takes the cut's channels and grid
+    feats = lambda m: torch.randn(1, config.history, 40, m, m)  # noqa: E731
+    with torch.no_grad():
+        out = model(feats(4), feats(2), torch.randn(1, config.history, 15), torch.randn(1, 40, 4, 4),
+                    torch.randn(1, 384), torch.ones(1, dtype=torch.bool))  # fmt: skip
+    assert out.arm.shape[:2] == (1, config.history) and torch.isfinite(out.arm).all()
 
 
 def test_jitter_is_identity_at_rest_and_shifts_and_recolours_otherwise() -> None:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from grmg.jsonconfig import JsonConfig
+from grmg.policy.backbone import CUTS
 
 _POSITIVE = (
     "image_size",
@@ -43,7 +44,7 @@ _POSITIVE = (
     "goal_size",
     "feature_copies",
 )
-BACKBONES = ("", "efficientnet-lite0")
+BACKBONES = ("", *CUTS)
 
 
 @dataclass(frozen=True)
@@ -67,9 +68,10 @@ class PolicyConfig(JsonConfig):
     resampler_layers: int = 1
     shift_augment: int = 4  # training-time random shift of the input images, in pixels (0: off)
     # Frozen pretrained backbone (grmg/policy/backbone.py) instead of the ViT: "" trains the ViT from
-    # scratch on image_size pixels; "efficientnet-lite0" feeds the resampler the frozen ImageNet
-    # network's stride-16 features of each camera at its own size, computed once per frame and cached
-    # in training (grmg/policy/features.py). image_size is then only the future-frame head's size.
+    # scratch on image_size pixels; "efficientnet-lite0" ("-s8") feeds the resampler the frozen
+    # ImageNet network's stride-16 (stride-8) features of each camera at its own size, computed once
+    # per frame and cached in training (grmg/policy/features.py). image_size is then only the
+    # future-frame head's size. The cell counts below are the stride-16 cut's.
     backbone: str = ""
     static_size: int = 64  # px fed to the backbone: the static camera (4x4 feature cells)
     wrist_size: int = 64  # the wrist camera (4x4)

@@ -1,7 +1,7 @@
 """Frozen backbone features -> a few instruction-aware tokens per image.
 
-The frozen EfficientNet (``grmg.policy.backbone``) turns each camera image into a grid of
-112-channel cells (6x6 for the static camera at 96 px, 4x4 for the wrist camera and the goal). This
+The frozen EfficientNet (``grmg.policy.backbone``) turns each camera image into a grid of cells
+(with the stride-16 cut, 112 channels, 4x4 at 64 px; with the stride-8 cut, 40 channels, 8x8). This
 module is what the policy learns on top of them. Every cell is projected to ``enc_dim`` and given
 its position and its image's role (static, wrist, goal); with ``film`` the instruction's sentence
 embedding scales and shifts every cell (FiLM) and is added to the resampler's learned queries, so
@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from grmg.policy.backbone import FEATURE_CHANNELS, STRIDE
+from grmg.policy.backbone import get_cut
 from grmg.policy.config import PolicyConfig
 from grmg.policy.layers import Resampled, Stack
 from grmg.text import EMBED_DIM as TEXT_DIM
@@ -24,9 +24,9 @@ from grmg.text import EMBED_DIM as TEXT_DIM
 ROLES = ("static", "wrist", "goal")
 
 
-def cells(size: int) -> int:
+def cells(size: int, stride: int) -> int:
     """Feature cells per side for an image of ``size`` pixels (SAME padding rounds up)."""
-    return -(-size // STRIDE)
+    return -(-size // stride)
 
 
 def role_sizes(config: PolicyConfig) -> dict[str, int]:
@@ -38,8 +38,9 @@ class FeatureEncoder(Resampled):
         super().__init__()
         d = config.enc_dim
         self.film = config.film and config.use_text
-        self.inp = nn.Sequential(nn.LayerNorm(FEATURE_CHANNELS), nn.Linear(FEATURE_CHANNELS, d))
-        grid = {role: cells(size) ** 2 for role, size in role_sizes(config).items()}
+        cut = get_cut(config.backbone)
+        self.inp = nn.Sequential(nn.LayerNorm(cut.channels), nn.Linear(cut.channels, d))
+        grid = {role: cells(size, cut.stride) ** 2 for role, size in role_sizes(config).items()}
         self.pos = nn.ParameterDict({role: nn.Parameter(torch.randn(1, n, d) * 0.02) for role, n in grid.items()})
         self.role = nn.ParameterDict({role: nn.Parameter(torch.randn(d) * 0.02) for role in ROLES})
         self.text_film = nn.Linear(TEXT_DIM, 2 * d)

@@ -113,6 +113,7 @@ class FeatureCache:
         self.folder = Path(folder)
         self.sizes = role_sizes(config)
         self.copies = config.feature_copies
+        self.backbone_name = config.backbone
         self.name = f"{config.backbone}-v{CACHE_VERSION}"
         self._backbone: torch.nn.Module | None = None
 
@@ -138,7 +139,7 @@ class FeatureCache:
 
     def _compute(self, path: Path, meta: EpisodeMeta, targets: dict[str, Path]) -> None:
         if self._backbone is None:
-            self._backbone = load_backbone().to(memory_format=torch.channels_last)
+            self._backbone = load_backbone(self.backbone_name).to(memory_format=torch.channels_last)
         images = read_episode(path).images
         jitters = copy_jitters(meta, self.copies)
         for role, target in targets.items():
@@ -209,7 +210,7 @@ class FrameFeatures:
         self.sizes = role_sizes(config)
         self.device = device
         self.capacity = capacity
-        self.backbone = load_backbone().to(device, memory_format=torch.channels_last)
+        self.backbone = load_backbone(config.backbone).to(device, memory_format=torch.channels_last)
         self._memo: OrderedDict[tuple[str, bytes], torch.Tensor] = OrderedDict()
 
     def __call__(self, role: str, frames: np.ndarray) -> torch.Tensor:
