@@ -19,6 +19,7 @@ import pytest
 from grmg.cli import main
 from grmg.episodes import read_episode
 from grmg.generation import GenerateConfig, generate
+from grmg.images import resize_square
 from grmg.interop.lerobot import ExportConfig, ImportConfig, LeRobotFormatError, export_lerobot, import_lerobot
 from grmg.interop.lerobot.layout import ACTION_NAMES, NO_TEXT_TASK, STATE_NAMES
 from grmg.interop.lerobot.stats import QUANTILES
@@ -183,6 +184,62 @@ def test_stats_describe_the_exported_data(exported, originals):
             np.array(stats[key]["q50"]).ravel(), np.quantile(pixels, 0.5, axis=0, method="inverted_cdf")
         )
         assert stats[key]["count"] == [len(pixels) // SIZE**2]
+
+
+SMALL = 16  # the --image-size export: half the recorded SIZE
+
+
+@pytest.fixture(scope="module")
+def exported_small(recordings, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("export-small") / "dataset"
+    argv = ["data", "export", str(recordings), "--format", "lerobot", "--out", str(out), "--quiet"]
+    assert main([*argv, "--image-size", str(SMALL)]) == 0
+    return out
+
+
+def test_image_size_resizes_every_frame_as_the_policy_loader_does(exported_small, originals):
+    """--image-size: info.json, every decoded frame and the pixel statistics are of the frames
+    ``resize_square`` makes; rows, actions and frame counts are those of the full-size export."""
+    info = json.loads((exported_small / "meta/info.json").read_text())
+    rows = table(exported_small, "data/chunk-000/file-000.parquet")
+    assert rows.num_rows == info["total_frames"] == sum(len(e) for e in originals)
+    np.testing.assert_array_equal(
+        np.array(rows["action"].to_pylist(), dtype=np.float32),
+        np.concatenate([e.actions for e in originals]).astype(np.float32),
+    )
+    stats = json.loads((exported_small / "meta/stats.json").read_text())
+    for cam, key in CAMS.items():
+        feature = info["features"][key]
+        assert feature["shape"] == [SMALL, SMALL, 3]
+        assert (feature["info"]["video.height"], feature["info"]["video.width"]) == (SMALL, SMALL)
+        resized = [np.stack([resize_square(im, SMALL) for im in e.images[cam]]) for e in originals]
+        with av.open(str(exported_small / f"videos/{key}/chunk-000/file-000.mp4")) as container:
+            stream = container.streams.video[0]
+            assert (stream.codec_context.width, stream.codec_context.height) == (SMALL, SMALL)
+            decoded = [frame.to_ndarray(format="rgb24") for frame in container.decode(stream)]
+        expected = np.concatenate(resized)
+        assert len(decoded) == len(expected)
+        # x264 at 16 px keeps less detail than at 32 px; 27 dB is still the same picture (a
+        # 32 px frame given instead would not even have the shape)
+        assert min(psnr(d, e) for d, e in zip(decoded, expected, strict=True)) > 27
+        pixels = expected.reshape(-1, 3) / 255.0
+        np.testing.assert_allclose(np.array(stats[key]["mean"]).ravel(), pixels.mean(axis=0), atol=1e-12)
+        np.testing.assert_allclose(np.array(stats[key]["std"]).ravel(), pixels.std(axis=0), atol=1e-9)
+        assert stats[key]["count"] == [len(expected)]
+
+
+def test_image_size_is_printed_and_an_odd_one_refused(recordings, tmp_path, capsys):
+    argv = ["data", "export", str(recordings), "--format", "lerobot", "--quiet", "--out"]
+    assert main([*argv, str(tmp_path / "ok"), "--image-size", str(SMALL)]) == 0
+    printed = capsys.readouterr().out
+    assert f"static camera: resized from {SIZE}x{SIZE} to {SMALL}x{SMALL}" in printed
+    assert f"wrist camera: resized from {SIZE}x{SIZE} to {SMALL}x{SMALL}" in printed
+    assert main([*argv, str(tmp_path / "same"), "--image-size", str(SIZE)]) == 0
+    assert "resized" not in capsys.readouterr().out  # the recorded size: nothing to say
+    with pytest.raises(SystemExit) as info:
+        main([*argv, str(tmp_path / "odd"), "--image-size", "15"])
+    assert info.value.code == "grmg data export: image size must be an even number of pixels (H.264 in yuv420p), got 15"
+    assert not (tmp_path / "odd").exists()
 
 
 def test_round_trip_keeps_every_action_state_and_frame(exported, originals, tmp_path, capsys):

@@ -22,6 +22,7 @@ frame per row. LeRobot's own LeRobotDataset(repo_id, root=OUT) loads it.
   episodes without actions (no_action) are left out, and counted in the summary
   an episode recorded at another rate  is left out, and counted
   OUT that exists                      is refused, unless --overwrite (only replaces a LeRobot dataset)
+  --image-size PX                      resizes every frame to PX x PX (statistics describe the resized frames)
 
 The folder is built beside OUT under a hidden name and renamed when complete.
 """
@@ -54,15 +55,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
     unknown = [a for a in annotations if a not in ANNOTATIONS]
     if unknown:
         raise SystemExit(f"grmg data export: unknown annotation {unknown[0]!r}; choose from {', '.join(ANNOTATIONS)}")
-    config = ExportConfig(
-        source=Path(args.dir),
-        out=Path(args.out),
-        annotations=annotations,
-        tasks=_names(args.tasks),
-        variants=_names(args.variants),
-        overwrite=args.overwrite,
-    )
     try:
+        config = ExportConfig(
+            source=Path(args.dir),
+            out=Path(args.out),
+            annotations=annotations,
+            tasks=_names(args.tasks),
+            variants=_names(args.variants),
+            overwrite=args.overwrite,
+            image_size=args.image_size,
+        )
         report = export_lerobot(config, progress=not args.quiet)
     except USER_ERRORS as e:
         raise SystemExit(f"grmg data export: {e}") from None
@@ -72,6 +74,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
         f"wrote {report.episodes} episodes, {report.frames} frames, {report.tasks} tasks to {report.out} "
         f"in {report.wall_s:.1f} s (LeRobotDataset v3.0)"
     )
+    for cam, (height, width) in report.image_sizes.items():
+        source = report.source_sizes[cam]
+        if source != (height, width):
+            print(f"{cam} camera: resized from {source[1]}x{source[0]} to {width}x{height}")
     print(f"left out: {_left_out(report.left_out)}")
     return 0
 
@@ -108,6 +114,13 @@ def register(data_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tasks", metavar="A,B,...", help="benchmark tasks to export (default: all, and episodes without)")
     p.add_argument("--variants", metavar="A,B,C", help="scene variants to export (default: all)")
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it is a LeRobot dataset")
+    p.add_argument(
+        "--image-size",
+        type=int,
+        metavar="PX",
+        help="resize every camera frame to PX x PX (area averaging, as the policy's data loader does; "
+        "even; default: the recorded size)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_export)
 

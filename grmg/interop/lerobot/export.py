@@ -2,10 +2,15 @@
 
 Only episodes with actions become LeRobot episodes (LeRobot has no action-less episodes); every
 frame becomes one data row and one video frame per camera. Episodes without text get the task
-string ``NO_TEXT_TASK``. The folder is built under a hidden temporary name beside OUT and renamed
-to OUT only when complete, so a killed export never leaves a half-written dataset under OUT; an
-existing OUT is refused unless ``overwrite``, and even then only when it is a LeRobot dataset (it
-has ``meta/info.json``) or empty, so a typo cannot wipe an unrelated folder.
+string ``NO_TEXT_TASK``. ``image_size`` resizes every camera frame (``grmg.images.resize_square``,
+area averaging when shrinking, as our own policy's data loader does) before it is encoded and
+counted in the statistics: a policy trained from scratch at 64 px costs a quarter of the 128 px
+recordings' pixels, and whoever drives it must resize its observations the same way.
+
+The folder is built under a hidden temporary name beside OUT and renamed to OUT only when complete,
+so a killed export never leaves a half-written dataset under OUT; an existing OUT is refused unless
+``overwrite``, and even then only when it is a LeRobot dataset (it has ``meta/info.json``) or empty,
+so a typo cannot wipe an unrelated folder.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from tqdm import tqdm
 from grmg.episodes import Episode, EpisodeError, EpisodeMeta, read_episode, read_meta
 from grmg.episodes.channels import ACTION_DIM, CAMERAS, STORED_STATE_DIM
 from grmg.episodes.schema import ANNOTATIONS
+from grmg.images import resize_square
 from grmg.interop.lerobot import layout
 from grmg.interop.lerobot.stats import PixelHistogram, Stats, to_json, vector_stats
 from grmg.interop.lerobot.tables import DataFileWriter, data_schema, fixed_lists, write_tasks
@@ -46,10 +52,15 @@ class ExportConfig:
     tasks: tuple[str, ...] | None = None
     variants: tuple[str, ...] | None = None
     overwrite: bool = False
+    image_size: int | None = None  # square camera frames of this many pixels; None keeps the recorded size
     video: VideoSettings = field(default_factory=VideoSettings)
     data_file_mb: float = layout.DATA_FILE_MB
     video_file_mb: float = layout.VIDEO_FILE_MB
     chunks_size: int = layout.CHUNKS_SIZE
+
+    def __post_init__(self) -> None:
+        if self.image_size is not None and (self.image_size < 2 or self.image_size % 2):
+            raise ValueError(f"image size must be an even number of pixels (H.264 in yuv420p), got {self.image_size}")
 
     def keeps(self, meta: EpisodeMeta) -> bool:
         return (
@@ -67,6 +78,8 @@ class ExportReport:
     tasks: int = 0
     left_out: Counter = field(default_factory=Counter)  # reason -> episodes
     bad_files: list[str] = field(default_factory=list)  # "path: why" of files that are not episodes
+    source_sizes: dict[str, tuple[int, int]] = field(default_factory=dict)  # camera -> recorded (height, width)
+    image_sizes: dict[str, tuple[int, int]] = field(default_factory=dict)  # camera -> exported (height, width)
     wall_s: float = 0.0
 
 
@@ -141,7 +154,8 @@ class _Exporter:
         self.config, self.root = config, root
         self.tasks: dict[str, int] = {}
         self.episodes: list[dict] = []
-        self.sizes: dict[str, tuple[int, int]] = {}
+        self.sources: dict[str, tuple[int, int]] = {}  # camera -> the recorded size (one per camera)
+        self.sizes: dict[str, tuple[int, int]] = {}  # camera -> the exported size
         self.vectors: dict[str, list[np.ndarray]] = {
             key: [] for key in (layout.ACTION, layout.STATE, *layout.INDEX_FEATURES)
         }
@@ -161,15 +175,29 @@ class _Exporter:
 
         return open_file
 
-    def add(self, path: Path, episode: Episode) -> None:
-        n, meta = len(episode), episode.meta
+    def _frames(self, path: Path, episode: Episode) -> dict[str, np.ndarray]:
+        """Every camera's frames at the exported size, checking one recorded size per camera."""
+        frames = {}
         for cam in CAMERAS:
-            size = episode.images[cam].shape[1:3]
-            if self.sizes.setdefault(cam, size) != size:
+            images = episode.images[cam]
+            size = images.shape[1:3]
+            if self.sources.setdefault(cam, size) != size:
                 raise ValueError(
                     f"{path}: {cam} camera images are {size[1]}x{size[0]}, earlier episodes' are "
-                    f"{self.sizes[cam][1]}x{self.sizes[cam][0]}; one LeRobot dataset has one image size per camera"
+                    f"{self.sources[cam][1]}x{self.sources[cam][0]}; one LeRobot dataset has one image size per camera"
                 )
+            target = self.config.image_size
+            if target is not None and size != (target, target):
+                if size[0] != size[1]:
+                    raise ValueError(f"{path}: {cam} camera images are {size[1]}x{size[0]}; resizing needs square ones")
+                images = np.stack([resize_square(image, target) for image in images])
+            self.sizes[cam] = images.shape[1:3]
+            frames[cam] = images
+        return frames
+
+    def add(self, path: Path, episode: Episode) -> None:
+        n, meta = len(episode), episode.meta
+        frames = self._frames(path, episode)
         task_index = self.tasks.setdefault(_task_text(meta), len(self.tasks))
         episode_index = len(self.episodes)
         assert episode.actions is not None and episode.states is not None  # selected: has actions, is an arm
@@ -198,9 +226,9 @@ class _Exporter:
             video, chunk, file = self.videos[cam].current()
             start = video.frames
             histogram = PixelHistogram()
-            for image in episode.images[cam]:
+            for image in frames[cam]:
                 video.add(image)
-            histogram.add(episode.images[cam])
+            histogram.add(frames[cam])
             self.pixels[cam].merge(histogram)
             key = layout.CAMERA_KEY[cam]
             record |= {
@@ -287,6 +315,7 @@ def export_lerobot(config: ExportConfig, progress: bool = False) -> ExportReport
         shutil.rmtree(work, ignore_errors=True)
         raise
     report.episodes, report.frames, report.tasks = len(exporter.episodes), exporter.frames, len(exporter.tasks)
+    report.source_sizes, report.image_sizes = dict(exporter.sources), dict(exporter.sizes)
     report.wall_s = time.monotonic() - start
     return report
 
