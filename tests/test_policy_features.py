@@ -213,3 +213,21 @@ def test_the_no_text_ablation_never_reads_the_instruction_even_through_film() ->
         with torch.no_grad():
             a, c = (model(*inputs, text, has).arm for text in texts)
         assert torch.equal(a, c) != use_text
+
+
+def test_keypoints_give_the_coordinates_of_the_cell_their_map_peaks_on() -> None:
+    config = LITE.with_(backbone="efficientnet-lite0-s8", keypoints=2)
+    encoder = PolicyModel(config).images
+    assert not any("kp_" in k for k in PolicyModel(LITE).state_dict())  # no keypoints: the same weights as before
+    m, d = 4, config.enc_dim
+    x = torch.zeros(1, m * m, d)
+    x[0, 1 * m + 3, 0] = 1.0  # row 1, column 3 of the 4x4 grid
+    x[0, 2 * m + 0, 1] = 1.0  # row 2, column 0
+    with torch.no_grad():
+        encoder.kp_logits.weight.zero_()
+        encoder.kp_logits.bias.zero_()
+        encoder.kp_logits.weight[0, 0] = encoder.kp_logits.weight[1, 1] = 50.0  # keypoint i peaks on feature i
+        coords = encoder.spatial_softmax(x).reshape(2, 2)
+    centre = lambda i: (i + 0.5) / m * 2 - 1  # noqa: E731
+    expected = torch.tensor([[centre(3), centre(1)], [centre(0), centre(2)]])  # (x, y) = (column, row)
+    torch.testing.assert_close(coords, expected, atol=1e-3, rtol=0)

@@ -79,6 +79,7 @@ class PolicyConfig(JsonConfig):
     # the goal's features are the static camera's, cached once
     feature_copies: int = 2  # cached feature copies per frame in training: one clean, the rest jittered
     film: bool = True  # the instruction scales and shifts the feature cells and steers the resampler
+    keypoints: int = 0  # spatial-softmax keypoints per image added to its tokens as coordinates (0: none)
     absolute_state: bool = False  # also feed the EE pose in the world frame and its height above the table
     # Query tokens per step.
     obs_tokens: int = 2  # [OBS] tokens feeding the future-image decoder
@@ -126,8 +127,8 @@ class PolicyConfig(JsonConfig):
                 raise ValueError(f"PolicyConfig.{what}={dim} must be divisible by its head count {heads}")
         if self.backbone not in BACKBONES:
             raise ValueError(f"PolicyConfig.backbone must be one of {BACKBONES}, got {self.backbone!r}")
-        if self.shift_augment < 0 or self.future_offset < 0:
-            raise ValueError("PolicyConfig.shift_augment and future_offset must be >= 0")
+        if self.shift_augment < 0 or self.future_offset < 0 or self.keypoints < 0:
+            raise ValueError("PolicyConfig.shift_augment, future_offset and keypoints must be >= 0")
 
     @property
     def input_size(self) -> int | None:

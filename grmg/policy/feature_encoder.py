@@ -9,6 +9,13 @@ embedding scales and shifts every cell (FiLM) and is added to the resampler's le
 ``enc_layers`` self-attention blocks mix the cells and the perceiver resampler reduces them to
 ``resampler_tokens`` tokens for the trunk. Without ``film`` (and in the no-text ablation) the text
 input is never read here, so the ablation stays an ablation.
+
+Attention pooling keeps *what* is in an image better than *where*: with oracle goals the shipped
+policy closed the gripper where the target block's x did not move it at all. ``keypoints`` adds a
+spatial softmax (Levine et al.'s keypoints, robomimic's default for manipulation): each of K maps
+over the mixed, instruction-conditioned cells gives its expected image coordinates, and those 2K
+numbers, embedded, are added to every token of the image, so a position arrives as a number the
+trunk can subtract from the gripper's.
 """
 
 from __future__ import annotations
@@ -54,6 +61,10 @@ class FeatureEncoder(Resampled):
         c = config
         self.build_resampler(c.enc_dim, c.enc_heads, c.resampler_tokens, c.resampler_layers, c.d_model, c.mlp_ratio,
                              c.dropout)  # fmt: skip
+        self.keypoints = c.keypoints
+        if c.keypoints:  # built after the resampler: a config without keypoints draws its weights as before
+            self.kp_logits = nn.Linear(d, c.keypoints)
+            self.kp_proj = nn.Linear(2 * c.keypoints, c.d_model)
 
     def forward(self, features: torch.Tensor, role: str, text: torch.Tensor, has_text: torch.Tensor) -> torch.Tensor:
         """features (B, ..., C, m, m) of one role, text (B, 384), has_text (B,) -> (B, ..., R, d_model)."""
@@ -67,4 +78,16 @@ class FeatureEncoder(Resampled):
             gamma, beta = self.text_film(cond)[:, None].chunk(2, -1)
             x = x * (1 + gamma) + beta
             steer = self.text_query(cond)[:, None]
-        return self.resample(self.mix(x), steer).reshape(*lead, -1, self.proj.out_features)
+        x = self.mix(x)
+        tokens = self.resample(x, steer)
+        if self.keypoints:
+            tokens = tokens + self.kp_proj(self.spatial_softmax(x))[:, None]
+        return tokens.reshape(*lead, -1, self.proj.out_features)
+
+    def spatial_softmax(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, m*m, d) cells -> (N, 2K): each keypoint's expected (x, y) over the grid, in [-1, 1]."""
+        m = round(x.shape[1] ** 0.5)
+        axis = (torch.arange(m, device=x.device, dtype=x.dtype) + 0.5) / m * 2 - 1
+        grid = torch.stack(torch.meshgrid(axis, axis, indexing="xy"), -1).reshape(m * m, 2)  # (x, y) per cell
+        weights = self.kp_logits(x).softmax(1)  # (N, m*m, K), a distribution over cells per keypoint
+        return torch.einsum("nck,cj->nkj", weights, grid).flatten(1)
