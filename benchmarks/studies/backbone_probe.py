@@ -89,6 +89,8 @@ def probe(train: Split, held: Split, d: Split) -> dict:
                 "r2_D": round(r2(predict(xd), yd), 3),
                 "cm_heldout_ABC": round(cm(predict(xh), yh), 2),
                 "cm_D": round(cm(predict(xd), yd), 2),
+                "cm_x_heldout_ABC": round(axis_cm(predict(xh), yh, 0), 2),
+                "cm_y_heldout_ABC": round(axis_cm(predict(xh), yh, 1), 2),
                 "alpha": alpha,
             }
     return best
@@ -97,6 +99,11 @@ def probe(train: Split, held: Split, d: Split) -> dict:
 def cm(pred: np.ndarray, y: np.ndarray) -> float:
     """Mean distance between predicted and true block positions, in cm."""
     return float(np.linalg.norm((pred - y).reshape(len(y), -1, 2), axis=-1).mean() * 100)
+
+
+def axis_cm(pred: np.ndarray, y: np.ndarray, axis: int) -> float:
+    """Mean absolute error along one table axis (0: x, towards the static camera; 1: y, across), in cm."""
+    return float(np.abs((pred - y).reshape(len(y), -1, 2)[..., axis]).mean() * 100)
 
 
 def main() -> int:
@@ -136,14 +143,16 @@ def main() -> int:
         f"{len(frames)} random resets of A-C (probe fitted on 4/5, scored on the rest) and {len(d_frames)} of D "
         "(never fitted), static camera rendered at 128 px and resized. A ridge regression predicts the six block "
         "coordinates (x, y of red, green, blue) from the flattened features; R^2 and the mean distance between "
-        f"predicted and true block positions. Guessing the mean position misses by {baseline:.1f} cm. Encoding "
-        "time is one thread, batches of 64.",
+        f"predicted and true block positions. Guessing the mean position misses by {baseline:.1f} cm. The static "
+        "camera looks along -x from 1.05 m, so x is its depth axis: at 64 px a pixel spans about 1.9 cm of x and "
+        "1.5 cm of y. Encoding time is one thread, batches of 64.",
         "",
-        "| backbone | weights | px | cells | R^2 held-out A-C | R^2 D | cm held-out A-C | cm D | ms/frame |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| backbone | weights | px | cells | R^2 held-out A-C | R^2 D | cm held-out A-C | x / y cm | cm D | ms/frame |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *(
             f"| {r['backbone']} | {r['weights']} | {r['size']} | {r['grid']}x{r['grid']} | {r['r2_heldout_ABC']:.3f} "
-            f"| {r['r2_D']:.3f} | {r['cm_heldout_ABC']:.1f} | {r['cm_D']:.1f} | {r['ms_per_frame']:.1f} |"
+            f"| {r['r2_D']:.3f} | {r['cm_heldout_ABC']:.1f} | {r['cm_x_heldout_ABC']:.1f} / "
+            f"{r['cm_y_heldout_ABC']:.1f} | {r['cm_D']:.1f} | {r['ms_per_frame']:.1f} |"
             for r in rows
         ),
     ]
