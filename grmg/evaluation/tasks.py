@@ -25,7 +25,7 @@ from grmg.evaluation.parallel import run_jobs
 from grmg.sim.demos import SetupFailed, prepare
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent, run_subtask
-from grmg.sim.tasks import TASKS, get_task
+from grmg.sim.tasks import TASKS, Task, get_task
 
 RETRY_STRIDE = 100_000  # seed offset between tries of one attempt whose setup is infeasible
 RETRIES = 20
@@ -49,16 +49,22 @@ def task_job(
     """One attempt at ``task`` from the first feasible seed of ``base, base + stride, ...``."""
     name, base = item
     task = get_task(name)
+    seed = prepare_feasible(env, task, base)
+    instruction = (instructions or {}).get(name, task.instructions[0])
+    result = run_subtask(env, make_agent(seed), task, instruction, max_steps)
+    return TaskAttempt(name, seed, result.success, result.steps)
+
+
+def prepare_feasible(env: TabletopEnv, task: Task, base: int) -> int:
+    """Reset and set up ``task`` from the first feasible seed of ``base, base + stride, ...``; that seed."""
     for k in range(RETRIES):
         seed = base + RETRY_STRIDE * k
         try:
             prepare(env, task, seed)  # the setup has the full budget, whatever the agent gets
         except SetupFailed:
             continue
-        instruction = (instructions or {}).get(name, task.instructions[0])
-        result = run_subtask(env, make_agent(seed), task, instruction, max_steps)
-        return TaskAttempt(name, seed, result.success, result.steps)
-    raise RuntimeError(f"{name}: no feasible reset among seeds {base} + {RETRY_STRIDE} x 0..{RETRIES - 1}")
+        return seed
+    raise RuntimeError(f"{task.name}: no feasible reset among seeds {base} + {RETRY_STRIDE} x 0..{RETRIES - 1}")
 
 
 @dataclass
