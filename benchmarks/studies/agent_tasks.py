@@ -66,6 +66,11 @@ def pct(v: float | None) -> str:
     return "-" if v is None else f"{100 * v:.0f}%"
 
 
+def summary(report: dict) -> dict:
+    """A report without its per-attempt and per-chain records: what a committed result file keeps."""
+    return {k: v for k, v in report.items() if k not in ("attempts", "results")}
+
+
 def tables(results: dict[str, dict[str, dict]], args: argparse.Namespace) -> str:
     variants = args.variants.split(",")
     head = [*(f"tasks on {v}" for v in variants), "chains on D: avg length", "1 in a row", "5 in a row"]
@@ -127,9 +132,8 @@ def main() -> int:
         if args.chains and agent in args.chain_agents.split(","):
             runs["chains_D"] = run(eval_args(agent, "chains", "D", args), args.work / f"{agent}_chains_D.json")
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        summary = {a: {k: {x: r[x] for x in r if x not in ("results", "attempts")} for k, r in v.items()}
-                   for a, v in results.items()}  # fmt: skip
-        args.out.with_suffix(".json").write_text(json.dumps(summary, indent=1))
+        summaries = {a: {k: summary(r) for k, r in v.items()} for a, v in results.items()}
+        args.out.with_suffix(".json").write_text(json.dumps(summaries, indent=1))
         args.out.with_suffix(".md").write_text(tables(results, args))
         print(f"{agent}: done; table in {args.out.with_suffix('.md')}", flush=True)
     return 0

@@ -67,6 +67,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
+from agent_tasks import summary
 from lerobot_act_table import ROWS, budget_table, main_table, per_task_table, verdict
 from lerobot_agent import LeRobotAgentFactory, side_env
 from lerobot_check import DEFAULT_VENV, ensure_venv
@@ -379,10 +380,6 @@ def default_budget(card: Path, train_min: float | None) -> dict:
         "policy_parameters": parameters(card / "policy" / "model.safetensors"),
         "goalgen_parameters": parameters(card / "goalgen" / "model.safetensors"),
     }
-
-
-def summary(report: dict) -> dict:
-    return {k: v for k, v in report.items() if k not in ("attempts", "results")}
 
 
 def headline(rows: dict, plan: dict) -> str:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+from agent_tasks import pct
+
 ROWS = {"grmg": "GR-MG (generated goals)", "act": "LeRobot ACT", "replay": "blind replay", "random": "random",
         "expert": "expert"}  # fmt: skip
 MEASURES = (  # (report key, label in the sentence)
@@ -19,10 +21,6 @@ MEASURES = (  # (report key, label in the sentence)
     ("tasks_D", "single tasks on held-out D"),
     ("chains_D", "chains on D (average length of 5)"),
 )
-
-
-def pct(v: float | None) -> str:
-    return "-" if v is None else f"{100 * v:.0f}%"
 
 
 def value_and_error(report: dict) -> tuple[float, float]:
