@@ -10,6 +10,7 @@ import torch
 from grmg.policy.config import get_config
 from grmg.policy.losses import policy_loss
 from grmg.policy.model import PolicyModel, PolicyOutput
+from grmg.policy.state import normalise_arm
 
 TINY = get_config("tiny")
 
@@ -169,6 +170,21 @@ def test_loss_terms_and_masking(model: PolicyModel) -> None:
     assert not torch.allclose(policy_loss(run(model, junk, train_inputs=True), junk, TINY)[0], total)
     with pytest.raises(ValueError, match="posterior"):
         policy_loss(run(model, batch), batch, TINY)
+
+
+def test_the_l1_arm_loss_is_the_mean_absolute_error_of_the_scaled_targets(model: PolicyModel) -> None:
+    model.train()
+    batch = make_batch()
+    torch.manual_seed(3)
+    out = run(model, batch, train_inputs=True)
+    error = (out.arm - normalise_arm(batch["actions"], TINY)).abs()
+    mask = batch["action_mask"][..., None].expand_as(error)
+    _, l1 = policy_loss(out, batch, TINY.with_(arm_loss="l1"))
+    _, smooth = policy_loss(out, batch, TINY)
+    assert torch.allclose(l1["arm"], error[mask].mean())
+    assert not torch.allclose(smooth["arm"], l1["arm"])  # the default is the SmoothL1 of the same errors
+    with pytest.raises(ValueError, match="arm_loss"):
+        TINY.with_(arm_loss="l2")
 
 
 @pytest.mark.parametrize("changes", [{}, {"use_text": False}, {"use_goal_image": False}])

@@ -93,6 +93,10 @@ def test_action_scaling_by_hand() -> None:
     back = to_env_actions(normalise_arm(env, CFG).expand(2, -1), logits, CFG)
     assert torch.allclose(back[:, :6], env[:, :6].expand(2, -1))
     assert back[:, 6].tolist() == [1.0, 0.0]  # open above probability 0.5, closed below
+    # The yaw's own scale changes the yaw alone, and the round trip still gives the env action back.
+    yawed = CFG.with_(action_yaw_scale=0.06)
+    assert torch.allclose(normalise_arm(env, yawed), torch.tensor([[1.0, -0.5, 0.0, 1.0, -0.5, 1.0]]))
+    assert torch.allclose(to_env_actions(normalise_arm(env, yawed), logits[:1], yawed)[:, :6], env[:, :6])
 
 
 def test_kl_formula() -> None:

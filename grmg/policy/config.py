@@ -45,6 +45,7 @@ _POSITIVE = (
     "feature_copies",
 )
 BACKBONES = ("", *CUTS)
+ARM_LOSSES = ("smooth_l1", "l1")
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,10 @@ class PolicyConfig(JsonConfig):
     gripper_scale: float = 0.08  # m: the fully open width
     action_pos_scale: float = 0.05  # m per step: the expert moves at most 4.5 cm per step
     action_rot_scale: float = 0.3  # rad per step: the expert turns at most 0.3 rad per step
+    action_yaw_scale: float = 0.0  # rad per step for the yaw alone (0: action_rot_scale); the expert's
+    # yaw steps spread ~8x wider than its roll and pitch corrections, so one scale for all three
+    # leaves roll and pitch near zero in the loss when the scales are set to the actions' spread
+    arm_loss: str = "smooth_l1"  # or "l1", ACT's choice, with the scales set to the spread of each dimension
     # Loss weights (docs/architecture.md, "Policy").
     w_arm: float = 1.0
     w_gripper: float = 0.01
@@ -127,6 +132,8 @@ class PolicyConfig(JsonConfig):
                 raise ValueError(f"PolicyConfig.{what}={dim} must be divisible by its head count {heads}")
         if self.backbone not in BACKBONES:
             raise ValueError(f"PolicyConfig.backbone must be one of {BACKBONES}, got {self.backbone!r}")
+        if self.arm_loss not in ARM_LOSSES:
+            raise ValueError(f"PolicyConfig.arm_loss must be one of {ARM_LOSSES}, got {self.arm_loss!r}")
         if self.shift_augment < 0 or self.future_offset < 0 or self.keypoints < 0:
             raise ValueError("PolicyConfig.shift_augment, future_offset and keypoints must be >= 0")
 

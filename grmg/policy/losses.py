@@ -1,4 +1,4 @@
-"""The policy's training loss (docs/architecture.md, "Policy"): SmoothL1(arm) + 0.01 BCE(gripper) + 1.0 KL
+"""The policy's training loss (docs/architecture.md, "Policy"): SmoothL1 or L1(arm) + 0.01 BCE(gripper) + 1.0 KL
 + 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config.
 
 Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk and,
@@ -45,7 +45,8 @@ def masked_terms(
     if out.mu is None or out.logvar is None or out.future is None:
         raise ValueError("policy_loss needs the posterior and future frames: pass actions and decode_future")
     actions, action_mask = batch["actions"], batch["action_mask"]
-    arm = F.smooth_l1_loss(out.arm, normalise_arm(actions, config), reduction="none")
+    arm_loss = F.l1_loss if config.arm_loss == "l1" else F.smooth_l1_loss
+    arm = arm_loss(out.arm, normalise_arm(actions, config), reduction="none")
     grip = F.binary_cross_entropy_with_logits(out.gripper_logit, actions[..., 6], reduction="none")
     masked = {  # a step's first chunk entry is its own action: present iff the step has actions
         "arm": (arm, action_mask[..., None]),

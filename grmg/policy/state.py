@@ -23,8 +23,9 @@ the fingers are above the table, which decides when to close them, and where the
 to the furniture, which the relative state deliberately forgets.
 
 Actions. The arm part ``(dx, dy, dz, droll, dpitch, dyaw)`` is divided by ``action_pos_scale`` /
-``action_rot_scale`` (the expert's largest step) so the regression targets are of order one; the
-gripper stays a 1/0 (open/closed) target of a logit.
+``action_rot_scale`` (the expert's largest step, by default) so the regression targets are of order
+one; ``action_yaw_scale`` gives the yaw its own scale. The gripper stays a 1/0 (open/closed) target
+of a logit.
 """
 
 from __future__ import annotations
@@ -85,7 +86,8 @@ def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
 
 def _arm_scale(config: PolicyConfig, like: torch.Tensor) -> torch.Tensor:
     p, r = config.action_pos_scale, config.action_rot_scale
-    return torch.tensor([p, p, p, r, r, r], dtype=like.dtype, device=like.device)
+    yaw = config.action_yaw_scale or r
+    return torch.tensor([p, p, p, r, r, yaw], dtype=like.dtype, device=like.device)
 
 
 def normalise_arm(actions: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
