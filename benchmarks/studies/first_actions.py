@@ -1,0 +1,134 @@
+"""Can the policy tell from the cameras where to go? Its actions on recorded demonstrations.
+
+    MUJOCO_GL=egl python benchmarks/studies/first_actions.py --data HELDOUT --runs RUNS \\
+        --policy "shipped=default" --policy "history 1=h1" [--tasks lift] [--steps 0,2,4]
+
+``grasp_tracking.py`` shows the policy closing the gripper beside the block in closed loop. This
+separates *reading the scene* from *recovering from its own drift*: on the fully-annotated
+demonstrations of ``--data`` (episodes no policy trained on) whose task contains ``--tasks``, the
+policy is fed the recorded frames, states and instruction of steps ``t-h+1..t`` (as many as exist)
+and the episode's last frame as its goal, through ``Policy.act``, the agent's own path, and its
+first arm action at step t is compared with the expert's recorded one. At step 0 only the images
+say where the block is; at later steps the recorded history of the expert's own motion also does.
+Per step and axis of the end-effector frame (x: from the robot towards the static camera) and for
+the yaw, which lines the fingers up with the block: the
+slope of the policy's action on the expert's over the episodes (1: it moves as the scene demands,
+0: the same whatever the scene), their correlation and the mean absolute difference.
+Writes benchmarks/results/first_actions.{md,json}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
+
+import numpy as np
+from report import RESULTS, add_out_option, save
+from tqdm import tqdm
+
+from grmg.episodes.folder import list_episodes
+from grmg.episodes.reader import Episode, read_episode
+from grmg.policy.inference import Policy
+from grmg.pretrained import resolve
+
+AXES = {"x": (0, 100.0), "y": (1, 100.0), "z": (2, 100.0), "yaw": (5, 180 / np.pi)}  # action index, to cm or degrees
+
+
+def demonstrations(folder: Path, tasks: str) -> list[Episode]:
+    """The folder's fully-annotated episodes whose task name contains ``tasks``."""
+    entries = [e for e in list_episodes(folder) if e.ok and e.meta is not None]
+    chosen = [e for e in entries if e.meta.annotation == "full" and tasks in e.meta.task]
+    if not chosen:
+        raise SystemExit(f"--data {folder}: no fully-annotated episode of a task containing {tasks!r}")
+    return [read_episode(e.path) for e in tqdm(chosen, desc="episodes", unit="ep")]
+
+
+def first_actions(policy: Policy, episodes: list[Episode], step: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4) policy and (N, 4) recorded arm actions at ``step`` (AXES: translations in cm, yaw in
+    degrees), over the episodes that long."""
+    h = policy.config.history
+    index = [i for i, _ in AXES.values()]
+    unit = np.array([u for _, u in AXES.values()])
+    ours, theirs = [], []
+    for ep in episodes:
+        if step >= len(ep) or ep.actions is None or ep.states is None:
+            continue
+        window = slice(max(0, step - h + 1), step + 1)
+        chunk, _ = policy.act(
+            ep.images["static"][window],
+            ep.images["wrist"][window],
+            ep.states[window],
+            ep.meta.instruction,
+            ep.images["static"][-1],
+        )
+        ours.append(chunk[0, index] * unit)
+        theirs.append(ep.actions[step, index] * unit)
+    return np.array(ours), np.array(theirs)
+
+
+def agreement(ours: np.ndarray, theirs: np.ndarray) -> dict[str, float]:
+    row: dict[str, float] = {"episodes": len(ours)}
+    for i, axis in enumerate(AXES):
+        row[f"slope_{axis}"] = round(float(np.polyfit(theirs[:, i], ours[:, i], 1)[0]), 2)
+        row[f"corr_{axis}"] = round(float(np.corrcoef(theirs[:, i], ours[:, i])[0, 1]), 2)
+        row[f"mae_{axis}"] = round(float(np.abs(ours[:, i] - theirs[:, i]).mean()), 2)
+        row[f"expert_sd_{axis}"] = round(float(theirs[:, i].std()), 2)
+    return row
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, required=True, help="recordings folder of held-out demonstrations")
+    ap.add_argument("--policy", action="append", required=True, help="NAME=POLICY: default or a run under --runs")
+    ap.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the policies' run folders")
+    ap.add_argument("--tasks", default="lift", help="keep the tasks whose name contains this (default lift)")
+    ap.add_argument("--steps", default="0,2,4", help="comma-separated steps of each episode (default 0,2,4)")
+    add_out_option(ap, RESULTS / "first_actions")
+    args = ap.parse_args()
+    steps = [int(s) for s in args.steps.split(",")]
+    episodes = demonstrations(args.data, args.tasks)
+    rows: dict[str, dict[str, dict[str, float]]] = {}
+    for spec in args.policy:
+        name, _, path = spec.partition("=")
+        policy = Policy.load(resolve(path, "policy") if path == "default" else args.runs / path)
+        rows[name] = {str(t): agreement(*first_actions(policy, episodes, t)) for t in steps}
+        print(name, rows[name], flush=True)
+    header = "| policy | step | " + " | ".join(f"slope {a} | corr {a} | error {a}" for a in AXES) + " |"
+    table = [
+        f"| {name} | {t} | "
+        + " | ".join(f"{r[f'slope_{a}']:.2f} | {r[f'corr_{a}']:.2f} | {r[f'mae_{a}']:.2f}" for a in AXES)
+        + " |"
+        for name, per_step in rows.items()
+        for t, r in per_step.items()
+    ]
+    first = next(iter(rows.values()))
+    spread = ", ".join(f"step {t}: " + " / ".join(f"{r[f'expert_sd_{a}']:.2f}" for a in AXES) for t, r in first.items())
+    lines = [
+        f"# The policy's actions on recorded demonstrations ({len(episodes)} held-out episodes of tasks with "
+        f"'{args.tasks}', goal = the episode's last frame)",
+        "",
+        f"`python benchmarks/studies/first_actions.py --data DATA --tasks {args.tasks} --steps {args.steps} "
+        + " ".join(f'--policy "{p}"' for p in args.policy)
+        + "` (policies other than default are run folders by name)",
+        "",
+        "Slope and correlation of the policy's first arm action on the expert's recorded one over the "
+        "episodes (1: moves as the scene demands; 0: the same whatever the scene) and their mean absolute "
+        "difference (cm for x, y, z; degrees for the yaw), per axis of the end-effector frame.",
+        "",
+        header,
+        "|---|---|" + "---|" * (3 * len(AXES)),
+        *table,
+        "",
+        f"The expert's actions spread by (x / y / z in cm, yaw in degrees; standard deviation over the "
+        f"episodes) {spread}.",
+    ]
+    meta = {"tasks": args.tasks, "steps": steps, "episodes": [e.meta.id for e in episodes], "rows": rows}
+    save(args.out, "\n".join(lines) + "\n", meta)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
