@@ -22,6 +22,18 @@ def add_out_option(parser: argparse.ArgumentParser, default: Path | None) -> Non
     parser.add_argument("--out", type=Path, default=default, help=f"write OUT.md and OUT.json ({where})")
 
 
+def add_policy_options(parser: argparse.ArgumentParser) -> None:
+    """``--policy NAME=POLICY`` (repeatable) and ``--runs``: the policies a study compares by name."""
+    parser.add_argument("--policy", action="append", required=True, help="NAME=POLICY: default or a run under --runs")
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the policies' run folders")
+
+
+def named_policies(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """(name, path) per ``--policy``: ``default`` (the shipped checkpoint) as is, a run by name under ``--runs``."""
+    pairs = [spec.partition("=")[::2] for spec in args.policy]
+    return [(name, policy if policy == "default" else str(args.runs / policy)) for name, policy in pairs]
+
+
 def parse_args(parser: argparse.ArgumentParser, quick: dict[str, object] | None = None) -> argparse.Namespace:
     """Parse, with ``--quick`` swapping the size defaults for ``quick``'s (options given explicitly
     still win). Quick runs time the same thing over fewer repetitions: run_all.py uses them to keep

@@ -26,7 +26,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
-from report import RESULTS, add_out_option, save
+from report import RESULTS, add_out_option, add_policy_options, named_policies, save
 from tqdm import tqdm
 
 from grmg.episodes.folder import list_episodes
@@ -82,8 +82,7 @@ def agreement(ours: np.ndarray, theirs: np.ndarray) -> dict[str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True, help="recordings folder of held-out demonstrations")
-    ap.add_argument("--policy", action="append", required=True, help="NAME=POLICY: default or a run under --runs")
-    ap.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the policies' run folders")
+    add_policy_options(ap)
     ap.add_argument("--tasks", default="lift", help="keep the tasks whose name contains this (default lift)")
     ap.add_argument("--steps", default="0,2,4", help="comma-separated steps of each episode (default 0,2,4)")
     add_out_option(ap, RESULTS / "first_actions")
@@ -91,9 +90,8 @@ def main() -> int:
     steps = [int(s) for s in args.steps.split(",")]
     episodes = demonstrations(args.data, args.tasks)
     rows: dict[str, dict[str, dict[str, float]]] = {}
-    for spec in args.policy:
-        name, _, path = spec.partition("=")
-        policy = Policy.load(resolve(path, "policy") if path == "default" else args.runs / path)
+    for name, path in named_policies(args):
+        policy = Policy.load(resolve(path, "policy"))
         rows[name] = {str(t): agreement(*first_actions(policy, episodes, t)) for t in steps}
         print(name, rows[name], flush=True)
     header = "| policy | step | " + " | ".join(f"slope {a} | corr {a} | error {a}" for a in AXES) + " |"

@@ -24,7 +24,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
-from report import RESULTS, add_out_option, save
+from report import RESULTS, add_out_option, add_policy_options, named_policies, save
 
 from grmg.agents.factory import GRMGAgentFactory
 from grmg.agents.grmg_agent import GRMGSettings
@@ -73,8 +73,7 @@ def tracking(closes: np.ndarray, blocks: np.ndarray) -> dict[str, float]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", action="append", required=True, help="NAME=POLICY: default or a run under --runs")
-    ap.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the policies' run folders")
+    add_policy_options(ap)
     ap.add_argument("--task", default="lift_red_block", help="a block task (default lift_red_block)")
     ap.add_argument("--resets", type=int, default=16)
     add_out_option(ap, RESULTS / "grasp_tracking")
@@ -82,9 +81,7 @@ def main() -> int:
     env = TabletopEnv(EnvConfig(variant="A"))
     seeds = list(range(100, 100 + args.resets))
     rows = {"expert": tracking(*closing_positions(env, ExpertAgent, args.task, seeds))}
-    for spec in args.policy:
-        name, _, policy = spec.partition("=")
-        path = policy if policy == "default" else str(args.runs / policy)
+    for name, path in named_policies(args):
         factory = GRMGAgentFactory(path, "default", GRMGSettings(goal_source="oracle"))
         rows[name] = tracking(*closing_positions(env, factory, args.task, seeds))
         print(name, rows[name], flush=True)
