@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _signals import default_sigint
 
 from grmg.cli import main
 from grmg.episodes import read_episode
@@ -236,6 +237,7 @@ def test_ctrl_c_leaves_only_complete_episodes(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
+        preexec_fn=default_sigint,
     )
     deadline = time.monotonic() + 600  # a guard against a hang, not a speed requirement: busy machines are slow
     while not list(tmp_path.glob("*.mcap")) and time.monotonic() < deadline:

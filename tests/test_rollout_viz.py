@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun as rr
+from _signals import default_sigint
 from _tiny_agent import IMAGE_SIZE, TinyModels, rrd_entities, rrd_rows, train_tiny
 from workbench_helpers import wait_for
 
@@ -228,7 +229,12 @@ def test_serve_streams_until_stopped_and_takes_its_viewer_down(
         args = ["rollout", *agent_args(models), "--task", "open_drawer", "--max-steps", "2"]
     cmd = [sys.executable, "-m", "grmg.cli", *args, *flags]
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=Path(__file__).parents[1]
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=Path(__file__).parents[1],
+        preexec_fn=default_sigint,
     )
     try:
         lines = []

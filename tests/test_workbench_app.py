@@ -15,6 +15,7 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
+from _signals import default_sigint
 from test_episodes import make_meta, sim_frames, write
 from workbench_helpers import controlling_tab, running_workbench, wait_for
 from wsclient import ScriptedTab
@@ -343,7 +344,9 @@ def test_startup_errors_name_the_port_or_the_folder(tmp_path):
 def test_grmg_workbench_serves_the_page_and_stops_on_ctrl_c(tmp_path):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
     cmd = [sys.executable, "-m", "grmg.cli", "workbench", "--port", "0", "--recordings", str(tmp_path / "rec")]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, preexec_fn=default_sigint
+    )
     try:
         lines: list[str] = []
         while not any("open http://" in line for line in lines):
