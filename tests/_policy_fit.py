@@ -23,7 +23,7 @@ def fit_batch(config: PolicyConfig, batch: dict, steps: int, lr: float = 3e-3) -
     opt = torch.optim.AdamW(model.parameters(), lr=lr)
     history = []
     for _ in range(steps):
-        total, terms = policy_loss(training_forward(model, batch), batch, config)
+        total, terms = policy_loss(training_forward(model, batch, config), batch, config)
         opt.zero_grad()
         total.backward()
         opt.step()

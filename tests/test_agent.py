@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from _tiny_agent import IMAGE_SIZE, TinyModels, train_tiny
 
 from grmg.agents.ensemble import TemporalEnsemble
@@ -21,6 +22,7 @@ from grmg.evaluation.chains import evaluate
 from grmg.goalgen import GoalGenerator
 from grmg.images import resize_square
 from grmg.policy import Policy
+from grmg.policy.model import PolicyModel
 from grmg.progress import bin_of_progress, progress_prompt
 from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
@@ -232,3 +234,48 @@ def test_goal_sources_oracle_copy_and_blank(models: TinyModels, env) -> None:
         assert np.array_equal(agent.state.goal, want), source
     with pytest.raises(ValueError, match="goal_source must be one of"):
         GRMGSettings(goal_source="dreamt")
+
+
+class ClosingAt:
+    """The real policy's chunks, the gripper commanded open before step ``close_at`` and shut from it on, so the
+    test knows where the gripper phases change; records the keypose each call was given."""
+
+    def __init__(self, policy: Policy, close_at: int) -> None:
+        self.policy, self.close_at, self.given, self.estimates = policy, close_at, [], []
+
+    @property
+    def config(self):
+        return self.policy.config
+
+    @property
+    def last_keypose(self):
+        return self.policy.last_keypose
+
+    def act(self, *args, keypose=None):
+        chunk, progress = self.policy.act(*args, keypose=keypose)
+        self.given.append(None if keypose is None else keypose.copy())
+        self.estimates.append(self.policy.last_keypose.copy())
+        chunk[:, 6] = 0.0 if len(self.given) > self.close_at else 1.0
+        return chunk, progress
+
+
+@pytest.mark.parametrize("latch", [True, False])
+def test_a_keypose_policy_holds_each_gripper_phases_first_estimate(models: TinyModels, env, latch: bool) -> None:
+    cfg = Policy.load(models.policy).config.with_(w_keypose=1.0, keypose_input=True)
+    torch.manual_seed(0)
+    policy = ClosingAt(Policy(PolicyModel(cfg)), close_at=3)
+    gen = GoalGenerator.from_checkpoint(models.goalgen, device="cpu")
+    agent = GRMGAgent(policy, gen, GRMGSettings(latch_keypose=latch))  # type: ignore[arg-type]
+    run(env, agent, "lift_red_block", steps=7)
+    given, estimates = policy.given, policy.estimates
+    assert len(given) == 7
+    if not latch:
+        assert all(g is None for g in given)
+        return
+    # Step 0 and the step after the first closed command (step 4) estimate; the others get that estimate.
+    assert given[0] is None and given[4] is None
+    for t in (1, 2, 3):
+        assert np.array_equal(given[t], estimates[0])
+    for t in (5, 6):
+        assert np.array_equal(given[t], estimates[4])
+    assert not np.allclose(estimates[0], estimates[4])  # a new phase's estimate is another one

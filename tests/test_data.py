@@ -22,6 +22,7 @@ from grmg.datasets import (
     is_held_out,
     select_episodes,
 )
+from grmg.datasets.policy_dataset import next_keyposes
 from grmg.episodes import EpisodeMeta, EpisodeWriter
 from grmg.progress import bin_of_progress, progress_bin, progress_prompt
 from grmg.train.sampler import PositionDataset
@@ -141,6 +142,7 @@ def test_policy_windows_and_masks(folder: Path, tmp_path: Path, cached: bool) ->
     assert w["actions"][0, :, 0].tolist() == [6, 7, 8]
     assert w["action_mask"][-1].tolist() == [True, True, False]  # step 10: actions 10, 11, (12 is past the end)
     assert w["actions"][-1, :, 0].tolist() == [10, 11, 0]
+    assert w["keypose"][:, 0].tolist() == [7, 8, 9, 10, 11]  # the gripper command flips every step
     assert list(grey(w["future_static"])) == [8 * min(t + 3, 11) for t in range(6, 11)]
     assert w["future_static_mask"].tolist() == [True, True, True, False, False]  # 9+3=12 is past the end
     assert w["future_wrist_mask"].tolist() == w["future_static_mask"].tolist()  # an arm has a wrist camera
@@ -161,6 +163,17 @@ def test_policy_windows_and_masks(folder: Path, tmp_path: Path, cached: bool) ->
     assert 5 <= first["goal_frame"] <= 11 and grey(first["goal"]) == 8 * first["goal_frame"]
 
 
+def test_next_keypose_is_where_the_gripper_command_next_changes() -> None:
+    grip = np.array([1, 1, 1, 0, 0, 0, 1, 1], dtype=np.float32)  # open, close at 3, open again at 6
+    actions = np.zeros((8, 7), np.float32)
+    actions[:, 6] = grip
+    states = np.zeros((8, 15), np.float32)
+    states[:, 0] = np.arange(8) * 0.1  # x marks the step
+    assert np.allclose(next_keyposes(actions, states)[:, 0], [0.3, 0.3, 0.3, 0.6, 0.6, 0.6, 0.7, 0.7])
+    actions[:, 6] = 0.0  # a command that never changes: the episode's last pose throughout
+    assert np.allclose(next_keyposes(actions, states)[:, 0], 0.7)
+
+
 def test_truncated_windows_anchor_the_goal_to_their_last_kept_step(folder: Path) -> None:
     ds = PolicyDataset.from_folder(folder, config=PolicyDataConfig(image_size=8, history=5, chunk=3))
     i = next(i for i in range(len(ds)) if ds.index[i].tolist() == [0, 2])  # ep-a, frames 2..6 of 12
@@ -176,6 +189,20 @@ def test_truncated_windows_anchor_the_goal_to_their_last_kept_step(folder: Path)
         assert not w["action_mask"][kept:].any() and w["action_mask"][:kept, 0].all()
         assert 2 + kept <= w["goal_frame"] <= min(2 + kept - 1 + 25, 11)  # 1-25 after the last kept step
     assert kept_seen == {1, 2, 3, 4, 5}
+
+
+@pytest.mark.parametrize("dropout", [0.0, 0.5, 1.0])
+def test_goal_dropout_gives_a_share_of_windows_their_own_last_frame_as_goal(folder: Path, dropout: float) -> None:
+    cfg = PolicyDataConfig(image_size=8, history=3, chunk=2, truncate=False, goal_dropout=dropout)
+    ds = PolicyDataset.from_folder(folder, config=cfg)
+    i = next(i for i in range(len(ds)) if ds.index[i].tolist() == [0, 2])  # ep-a, frames 2..4 of 12
+    np.random.seed(0)
+    goals = [ds[i]["goal_frame"] for _ in range(200)]
+    own = sum(g == 4 for g in goals) / len(goals)  # never drawn otherwise: goals are 1-25 steps ahead
+    assert own == dropout if dropout in (0.0, 1.0) else 0.35 < own < 0.65
+    assert all(4 <= g <= 11 for g in goals)
+    with pytest.raises(ValueError, match="goal_dropout"):
+        PolicyDataConfig(goal_dropout=1.5)
 
 
 def test_goal_offsets_change_from_epoch_to_epoch(folder: Path) -> None:

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from grmg.policy.config import get_config
-from grmg.policy.losses import policy_loss
+from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import normalise_arm
 
@@ -187,14 +187,60 @@ def test_the_l1_arm_loss_is_the_mean_absolute_error_of_the_scaled_targets(model:
         TINY.with_(arm_loss="l2")
 
 
-@pytest.mark.parametrize("changes", [{}, {"use_text": False}, {"use_goal_image": False}])
+def test_the_keypose_head_regresses_the_scaled_offset_and_only_its_configs_have_it() -> None:
+    cfg = TINY.with_(w_keypose=0.5)
+    torch.manual_seed(0)
+    model = PolicyModel(cfg).train()
+    assert not any(n.startswith("keypose_head") for n in PolicyModel(TINY).state_dict())  # old checkpoints load
+    batch = make_batch()
+    batch["keypose"] = batch["states"][..., :3] + torch.tensor([0.03, -0.01, -0.3])
+    batch["action_mask"][0, 1:] = False  # steps without actions are not scored
+    out = run(model, batch, train_inputs=True)
+    assert out.keypose is not None and out.keypose.shape == (3, cfg.history, 3)
+    target = torch.tensor([1.5, -0.5, -15.0]).expand_as(out.keypose)  # the offset over keypose_scale (2 cm)
+    error = torch.nn.functional.smooth_l1_loss(out.keypose, target, reduction="none").mean(-1)
+    total, terms = policy_loss(out, batch, cfg)
+    assert torch.allclose(terms["keypose"], error[batch["action_mask"][..., 0]].mean(), atol=1e-5)
+    without = {k: v for k, v in terms.items() if k != "keypose"}
+    assert "keypose" not in policy_loss(run(PolicyModel(TINY).train(), batch, train_inputs=True), batch, TINY)[1]
+    weights = {"arm": 1.0, "gripper": cfg.w_gripper, "kl": 1.0, "progress": 1.0, "future_static": 0.1}
+    rest = sum(weights.get(k, 0.1) * v for k, v in without.items())
+    assert torch.allclose(total, rest + 0.5 * terms["keypose"])
+    with pytest.raises(ValueError, match="keypose_scale"):
+        TINY.with_(keypose_scale=0.0)
+
+
+def test_a_keypose_input_steers_the_actions_and_defaults_to_the_heads_own_estimate() -> None:
+    cfg = TINY.with_(w_keypose=1.0, keypose_input=True)
+    torch.manual_seed(0)
+    model = PolicyModel(cfg).eval()
+    batch = make_batch(cfg)
+    own = run(model, batch)
+    assert own.keypose is not None
+    estimate = batch["states"][..., :3] + own.keypose * cfg.keypose_scale
+    given = model(*inputs(batch), keypose=estimate)
+    assert torch.allclose(given.arm, own.arm, atol=1e-6)  # None means exactly "go where the head thinks"
+    elsewhere = model(*inputs(batch), keypose=estimate + torch.tensor([0.05, 0.0, 0.0]))
+    assert not torch.allclose(elsewhere.arm, own.arm, atol=1e-4)
+    assert torch.allclose(elsewhere.keypose, own.keypose)  # the estimate never reads the input
+    with pytest.raises(ValueError, match="keypose_input needs w_keypose"):
+        TINY.with_(keypose_input=True)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"use_text": False}, {"use_goal_image": False}, {"w_keypose": 0.1}, {"w_keypose": 0.1, "keypose_input": True}],
+)
 def test_every_trainable_parameter_gets_a_gradient(changes: dict) -> None:
     """DDP's precondition (the trainer wraps models without find_unused_parameters), ablations included."""
     torch.manual_seed(0)
-    model = PolicyModel(TINY.with_(**changes)).train()
+    cfg = TINY.with_(**changes)
+    model = PolicyModel(cfg).train()
     batch = make_batch()
     batch["has_text"] = torch.tensor([True, False, True])
-    policy_loss(run(model, batch, train_inputs=True), batch, TINY)[0].backward()
+    batch["keypose"] = batch["states"][..., :3] + 0.1
+    batch["keypose_jitter"] = torch.randn(3, 3)
+    policy_loss(training_forward(model, batch, cfg), batch, cfg)[0].backward()
     missing = [n for n, p in model.named_parameters() if p.requires_grad and p.grad is None]
     assert not missing
     frozen = {n for n, p in model.named_parameters() if not p.requires_grad}

@@ -101,7 +101,7 @@ def test_video_samples_ignore_actions_and_states(demos: Path) -> None:
 
     def loss_and_grads(batch: dict) -> tuple[torch.Tensor, dict, dict]:
         model.zero_grad()
-        total, terms = policy_loss(training_forward(model, batch), batch, TINY)
+        total, terms = policy_loss(training_forward(model, batch, TINY), batch, TINY)
         total.backward()
         return total.detach(), terms, {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
 

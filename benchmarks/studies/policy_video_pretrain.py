@@ -118,7 +118,7 @@ def evaluate(weights: dict[str, torch.Tensor] | None, folder: Path, seed: int = 
     counts: dict[str, float] = dict.fromkeys(EVAL_TERMS, 0.0)
     for first in range(0, len(ds), 128):
         batch = task.collate([ds[i] for i in range(first, min(first + 128, len(ds)))])
-        for name, (values, mask) in masked_terms(training_forward(model, batch), batch, SMALL).items():
+        for name, (values, mask) in masked_terms(training_forward(model, batch, SMALL), batch, SMALL).items():
             mask = mask.to(values.dtype).expand_as(values)
             sums[name] += (values * mask).sum().item()
             counts[name] += mask.sum().item()

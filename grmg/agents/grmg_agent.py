@@ -8,6 +8,13 @@ is replaced before the robot could have reached it; every step the policy sees t
 observations, the instruction and the latest goal, and returns a chunk of k actions and a progress
 value; the first action is executed (or, optionally, the temporal ensemble of the overlapping chunks).
 
+A policy conditioned on a keypose (``keypose_input``) is asked for its own estimate of where the
+gripper command next changes at the first step of each gripper phase (the subtask's start, and
+each step after the executed command flipped), and that estimate is latched for the rest of the
+phase: from the start pose the static camera shows where the block is, while later, once the arm
+has moved, the estimate drifts towards wherever the arm already is (the demonstrations are always on
+target by then). ``GRMGSettings(latch_keypose=False)`` feeds the current estimate instead.
+
 Ablations need no switch here: a no-progress goal generator builds its prompt without the progress
 sentence, a no-text policy ignores the instruction, and a policy without a goal input makes the agent
 skip goal generation altogether (no diffusion is paid for an input that is never read).
@@ -50,6 +57,7 @@ class GRMGSettings:
     ensemble_decay: float = 0.01  # ACT's m
     seed: int = 0  # diffusion noise derives from (seed, subtask, generation)
     goal_source: str = "generated"  # GOAL_SOURCES
+    latch_keypose: bool = True  # a keypose_input policy: hold each gripper phase's first estimate
 
     def __post_init__(self) -> None:
         if self.goal_source not in GOAL_SOURCES:
@@ -93,6 +101,8 @@ class AgentState:
     chunk: np.ndarray | None = None  # the latest predicted (k, 7) chunk
     action: np.ndarray | None = None  # the action executed at the latest step
     total_generations: int = 0  # over every subtask
+    keypose: np.ndarray | None = None  # the latched world-frame keypose of this gripper phase
+    phase_gripper: float | None = None  # the gripper command the phase began with
     history: deque = field(default_factory=deque)  # (static, wrist, state); frames as rendered with a backbone
 
 
@@ -152,9 +162,16 @@ class GRMGAgent:
             self._generate(obs.images["static"])
         static, wrist, states = (np.stack(x) for x in zip(*s.history, strict=True))
         goal = s.goal if s.goal is not None else self._blank_goal
-        chunk, progress = self.policy.act(static, wrist, states, s.instruction, goal)
+        new_phase = s.action is None or s.action[6] != s.phase_gripper
+        latching = self.policy.config.keypose_input and self.settings.latch_keypose
+        latched = s.keypose if latching and not new_phase else None
+        chunk, progress = self.policy.act(static, wrist, states, s.instruction, goal, keypose=latched)
+        if latched is None:
+            s.keypose = self.policy.last_keypose
         s.chunk, s.progress = chunk, float(progress)
         s.action = self._ensemble.add(chunk) if self._ensemble is not None else np.asarray(chunk[0], dtype=float)
+        if new_phase:
+            s.phase_gripper = float(s.action[6])
         s.step += 1
         return s.action
 

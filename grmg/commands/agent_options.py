@@ -59,6 +59,13 @@ def add_agent_options(p: argparse.ArgumentParser, goalgen_options: bool = True) 
     )
     g.add_argument("--ensemble-decay", type=float, default=0.01, help="ACT's m in exp(-m i) (default 0.01)")
     g.add_argument(
+        "--no-keypose-latch",
+        dest="latch_keypose",
+        action="store_false",
+        help="a keypose-conditioned policy: feed its estimate of every step instead of holding the one made at "
+        "the start of each gripper phase",
+    )
+    g.add_argument(
         "--image-size",
         type=int,
         default=128,
@@ -86,6 +93,7 @@ def agent_factory(args: argparse.Namespace, command: str):
         ensemble_decay=args.ensemble_decay,
         goal_source=args.goal_source,
         seed=args.seed,
+        latch_keypose=args.latch_keypose,
     )
     threads = args.torch_threads if args.torch_threads and args.torch_threads > 0 else None
     factory = GRMGAgentFactory(policy, goalgen, settings, args.device, threads, sampling_overrides(args))

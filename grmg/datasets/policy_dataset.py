@@ -6,7 +6,12 @@ action chunk ``a[s+t : s+t+k]``, the frames ``s+t+3`` that the future-image head
 progress ``(s+t+1)/N``. The goal image is a real static frame ``u`` steps after the window's last
 frame, ``u`` drawn uniformly from 1-25 (clamped to the episode end), as in GR-MG's training, and
 drawn afresh every time the window is served (from the global NumPy generator that the trainer
-seeds per stream position), so each epoch pairs a window with another goal.
+seeds per stream position), so each epoch pairs a window with another goal. With ``goal_dropout`` p,
+a share p of the windows get their anchor frame itself as the goal instead, which says nothing about
+the future: a real future frame shows the gripper at the block it is about to take, so a policy
+trained only on those reads where to go off the goal image and is lost with a generated goal, which
+mostly resembles the current frame; these windows make it find the block from the instruction and
+the scene.
 
 With ``truncate`` (the default) each sample keeps only its first ``T`` steps, ``T`` uniform in
 1..h, and anchors the goal to step ``T-1``: the steps after it are switched off by the masks. The
@@ -30,6 +35,15 @@ episode's real actions, where it has them, are not served at all. What remains t
 needs no actions: the future frames from the cameras and progress from the frame index. An imported
 video has no wrist camera (its wrist channel is black), so ``future_wrist_mask`` switches the wrist
 frames' loss off for it; ``future_static_mask`` keeps the static camera's.
+
+Each step also carries its next keypose, ``keypose`` (h, 3): the world-frame EE position at the next
+step where the gripper command changes (where the fingers close on a block or a handle, or open to
+let it go), or at the episode's last step when the command no longer changes. Unlike the actions,
+which are a few centimetres per step, it is where the arm is going, so a head that predicts it
+(``PolicyConfig.w_keypose``) is told by a centimetre-scale target where the instructed object is.
+Video samples' keyposes are zeros, switched off with their actions. ``keypose_jitter`` (3,) standard
+normals, drawn like the cVAE noise below, perturb the keypose that a ``keypose_input`` policy is
+given in training, so it learns to go to an estimate that is off by about a centimetre.
 
 Each sample also carries its cVAE posterior noise, ``latent_noise`` (h, latent) standard normals
 drawn from NumPy's global generator, which the trainer's ``PositionDataset`` seeds from the sample's
@@ -70,6 +84,7 @@ class PolicyDataConfig:
     latent: int = 32  # size of the cVAE noise each sample carries
     use_actions: bool = True  # False: video samples (above)
     truncate: bool = True  # keep a random prefix of 1..h steps and anchor the goal to its last step
+    goal_dropout: float = 0.0  # chance that a window's goal is its anchor frame itself (no future in it)
 
     def __post_init__(self) -> None:
         if self.history < 1 or self.chunk < 1 or self.latent < 1 or self.future_offset < 0:
@@ -77,6 +92,18 @@ class PolicyDataConfig:
         lo, hi = self.goal_range
         if not 1 <= lo <= hi:
             raise ValueError(f"goal_range must satisfy 1 <= lo <= hi; got {self.goal_range}")
+        if not 0 <= self.goal_dropout <= 1:
+            raise ValueError(f"goal_dropout must be in 0..1; got {self.goal_dropout}")
+
+
+def next_keyposes(actions: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """(N, 7) actions and (N, 15) states -> (N, 3): per step t, the EE position at the first step u > t
+    whose gripper command differs from step t's, or at the last step when none does."""
+    closed = actions[:, 6] < 0.5
+    changes = np.flatnonzero(closed[1:] != closed[:-1]) + 1  # steps whose command differs from the previous
+    following = np.searchsorted(changes, np.arange(len(actions)), side="right")
+    at = np.append(changes, len(actions) - 1)[following]
+    return states[at, :3].astype(np.float32)
 
 
 class PolicyDataset(Dataset):
@@ -138,15 +165,20 @@ class PolicyDataset(Dataset):
             action_mask = (chunk_steps < n) & step_mask[:, None]
             actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
             states = ep.states[np.minimum(steps, n - 1)]
+            keypose = next_keyposes(ep.actions, ep.states)[np.minimum(steps, n - 1)]
         else:
             action_mask = np.zeros((h, k), dtype=bool)
             actions = np.zeros((h, k, ACTION_DIM), dtype=np.float32)
             states = np.tile(STILL_STATE, (h, 1))
+            keypose = np.zeros((h, 3), dtype=np.float32)
         future_mask = step_mask & (steps + f < n)
         lo, hi = cfg.goal_range
         goal_at = min(last + int(np.random.randint(lo, hi + 1)), n - 1)
+        if cfg.goal_dropout and np.random.random() < cfg.goal_dropout:
+            goal_at = last
         sample.update(
             states=states,
+            keypose=keypose,
             actions=actions.astype(np.float32),
             action_mask=action_mask,
             step_mask=step_mask,
@@ -156,6 +188,7 @@ class PolicyDataset(Dataset):
             future_wrist_mask=future_mask & (ep.meta.embodiment in WRIST_VIEW),
             goal=chw(ep.frames.get("static", np.array([goal_at]))[0]),
             latent_noise=np.random.standard_normal((h, cfg.latent)).astype(np.float32),
+            keypose_jitter=np.random.standard_normal(3).astype(np.float32),
             instruction=ep.meta.instruction,
             episode=ep.meta.id,
             start=s,

@@ -68,6 +68,7 @@ class PolicyConfig(JsonConfig):
     resampler_tokens: int = 4  # tokens per image after resampling
     resampler_layers: int = 1
     shift_augment: int = 4  # training-time random shift of the input images, in pixels (0: off)
+    goal_dropout: float = 0.0  # training: share of windows whose goal is their current frame (PolicyDataConfig)
     # Frozen pretrained backbone (grmg/policy/backbone.py) instead of the ViT: "" trains the ViT from
     # scratch on image_size pixels; "efficientnet-lite0" ("-s8") feeds the resampler the frozen
     # ImageNet network's stride-16 (stride-8) features of each camera at its own size, computed once
@@ -106,6 +107,11 @@ class PolicyConfig(JsonConfig):
     # yaw steps spread ~8x wider than its roll and pitch corrections, so one scale for all three
     # leaves roll and pitch near zero in the loss when the scales are set to the actions' spread
     arm_loss: str = "smooth_l1"  # or "l1", ACT's choice, with the scales set to the spread of each dimension
+    keypose_scale: float = 0.02  # m: the next keypose's offset from the EE is divided by this (L1 beyond it)
+    keypose_input: bool = False  # the action head also reads a next keypose: the true one in training,
+    # jittered by keypose_noise, and in closed loop the head's own estimate, which the agent latches
+    # at the start of each gripper phase (grmg/agents/grmg_agent.py); needs w_keypose > 0
+    keypose_noise: float = 0.01  # m: standard deviation of that jitter per axis, one draw per window
     # Loss weights (docs/architecture.md, "Policy").
     w_arm: float = 1.0
     w_gripper: float = 0.01
@@ -113,6 +119,7 @@ class PolicyConfig(JsonConfig):
     w_future_static: float = 0.1
     w_future_wrist: float = 0.1
     w_progress: float = 1.0
+    w_keypose: float = 0.0  # the next-keypose head's term (grmg/policy/heads.py); 0: no head at all
 
     def __post_init__(self) -> None:
         for name in _POSITIVE:
@@ -134,8 +141,16 @@ class PolicyConfig(JsonConfig):
             raise ValueError(f"PolicyConfig.backbone must be one of {BACKBONES}, got {self.backbone!r}")
         if self.arm_loss not in ARM_LOSSES:
             raise ValueError(f"PolicyConfig.arm_loss must be one of {ARM_LOSSES}, got {self.arm_loss!r}")
-        if self.shift_augment < 0 or self.future_offset < 0 or self.keypoints < 0:
-            raise ValueError("PolicyConfig.shift_augment, future_offset and keypoints must be >= 0")
+        if self.shift_augment < 0 or self.future_offset < 0 or self.keypoints < 0 or self.w_keypose < 0:
+            raise ValueError("PolicyConfig.shift_augment, future_offset, keypoints and w_keypose must be >= 0")
+        if self.keypose_input and self.w_keypose <= 0:
+            raise ValueError("PolicyConfig.keypose_input needs w_keypose > 0: the estimate comes from the keypose head")
+        if not 0 <= self.goal_dropout <= 1:
+            raise ValueError(f"PolicyConfig.goal_dropout must be in 0..1, got {self.goal_dropout}")
+        if self.keypose_noise < 0:
+            raise ValueError(f"PolicyConfig.keypose_noise must be >= 0, got {self.keypose_noise}")
+        if self.keypose_scale <= 0:
+            raise ValueError(f"PolicyConfig.keypose_scale must be positive, got {self.keypose_scale}")
 
     @property
     def input_size(self) -> int | None:

@@ -1,4 +1,5 @@
-"""Read-out heads on the query tokens: progress from [PROG], future frames from [OBS].
+"""Read-out heads on the query tokens: progress from [PROG], future frames from [OBS], and (when
+``w_keypose`` > 0) the next keypose from [ACT].
 
 Progress is a sigmoid regression of (t+1)/N: the closed loop feeds it back into the goal generator's
 prompt (docs/architecture.md, "Goal generator"). The future-image head is GR-1's auxiliary task:
@@ -6,6 +7,12 @@ from the step's [OBS] tokens, a small MAE-style decoder paints frame t + future_
 cameras, one patch per learned mask token. Its target is each patch normalised to zero mean and unit
 variance (MAE's normalised-pixel loss), so the loss rewards structure (edges, where the gripper will
 be) rather than the flat table colour that dominates raw pixels.
+
+The keypose head regresses where the EE will be when the gripper command next changes
+(``grmg.datasets.policy_dataset.next_keyposes``), as an offset from the current EE position. The
+action chunk covers the next few centimetres; this target is tens of centimetres away and differs
+between resets by exactly where the instructed block lies, so reading it from [ACT], the token the
+action head also reads, makes that token localise the block rather than carry an average reach.
 """
 
 from __future__ import annotations
@@ -26,6 +33,16 @@ class ProgressHead(nn.Module):
     def forward(self, feature: torch.Tensor) -> torch.Tensor:
         """(..., d_model) -> (...) progress in (0, 1)."""
         return torch.sigmoid(self.mlp(feature).squeeze(-1))
+
+
+class KeyposeHead(nn.Module):
+    def __init__(self, d_model: int) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 3))
+
+    def forward(self, feature: torch.Tensor) -> torch.Tensor:
+        """(..., d_model) -> (..., 3) the keypose's world-frame offset from the EE, over keypose_scale."""
+        return self.mlp(feature)
 
 
 def patchify(images: torch.Tensor, patch: int) -> torch.Tensor:

@@ -53,6 +53,9 @@ class Policy:
         self._encoder = text_encoder
         self._text: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         self._features = FrameFeatures(self.config, self.device) if self.config.backbone else None
+        # The keypose head's world-frame estimate at the latest step of the last ``act`` (None without a
+        # head): what an agent latches to condition a ``keypose_input`` policy's later steps on.
+        self.last_keypose: np.ndarray | None = None
 
     @classmethod
     def from_state(
@@ -95,10 +98,12 @@ class Policy:
         states_hist: np.ndarray,
         instruction: str,
         goal: np.ndarray,
+        keypose: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
         """static_hist, wrist_hist (T, H, W, 3) uint8 oldest first, states_hist (T, 15) raw states,
-        goal (H, W, 3) uint8, 1 <= T <= h. Returns the chunk (k, 7) for the latest step (env actions,
-        gripper 1 = open / 0 = closed) and the predicted progress of the latest step."""
+        goal (H, W, 3) uint8, 1 <= T <= h; keypose (3,) a world-frame keypose for a ``keypose_input``
+        policy to go to (None: its own estimate of this step). Returns the chunk (k, 7) for the latest
+        step (env actions, gripper 1 = open / 0 = closed) and the predicted progress of the latest step."""
         cfg = self.config
         states = np.asarray(states_hist, dtype=np.float32)
         t = len(states)
@@ -122,8 +127,15 @@ class Policy:
             goal_in = _pixels(goal_frame, cfg.image_size)
         text, has_text = self._text_input(instruction)
         dev = self.device
-        out = self.model(
-            static.to(dev), wrist.to(dev), torch.from_numpy(states)[None].to(dev), goal_in.to(dev), text, has_text
-        )
+        states_in = torch.from_numpy(states)[None].to(dev)
+        keypose_in = None
+        if keypose is not None:
+            keypose = np.asarray(keypose, dtype=np.float32)
+            if keypose.shape != (3,) or not np.isfinite(keypose).all():
+                raise ValueError(f"keypose must be 3 finite world coordinates, got {keypose!r}")
+            keypose_in = torch.from_numpy(keypose).to(dev).expand(1, t, 3)
+        out = self.model(static.to(dev), wrist.to(dev), states_in, goal_in.to(dev), text, has_text, keypose=keypose_in)
+        if out.keypose is not None:
+            self.last_keypose = (states_in[0, -1, :3] + out.keypose[0, -1] * cfg.keypose_scale).cpu().numpy()
         chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)
         return chunk.cpu().numpy(), float(out.progress[0, -1])

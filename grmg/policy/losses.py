@@ -1,5 +1,6 @@
 """The policy's training loss (docs/architecture.md, "Policy"): SmoothL1 or L1(arm) + 0.01 BCE(gripper) + 1.0 KL
-+ 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config.
++ 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config, and w_keypose
+SmoothL1(next keypose) for a config with a keypose head.
 
 Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk and,
 through its first entry, the KL; ``future_static_mask`` and ``future_wrist_mask`` for each camera's
@@ -54,6 +55,10 @@ def masked_terms(
         "kl": (kl_to_standard_normal(out.mu, out.logvar), action_mask[..., 0]),
         "progress": ((out.progress - batch["progress"]).square(), batch["progress_mask"]),
     }
+    if out.keypose is not None:
+        offset = (batch["keypose"] - batch["states"][..., :3]) / config.keypose_scale
+        keypose = F.smooth_l1_loss(out.keypose, offset, reduction="none").mean(-1)
+        masked["keypose"] = (keypose, action_mask[..., 0])
     for cam in CAMERAS:
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)
         masked[f"future_{cam}"] = ((out.future[cam] - target).square().mean((-1, -2)), batch[f"future_{cam}_mask"])
@@ -79,16 +84,21 @@ def policy_loss(
         "progress": config.w_progress,
         "future_static": config.w_future_static,
         "future_wrist": config.w_future_wrist,
+        "keypose": config.w_keypose,
     }
     total = sum(weights[k] * v for k, v in terms.items())
     assert isinstance(total, torch.Tensor)
     return total, terms
 
 
-def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor]) -> PolicyOutput:
+def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor], config: PolicyConfig) -> PolicyOutput:
     """The model on a collated training batch (dataset keys plus ``text``/``has_text``), with the true
     chunks for the cVAE encoder, each sample's own posterior noise when the batch carries it, and the
-    future frames decoded. ``model`` may be a DDP wrapper."""
+    future frames decoded, and for a ``keypose_input`` config the true next keypose jittered by the
+    sample's own draw. ``model`` may be a DDP wrapper (hence ``config``, the model's own)."""
+    keypose = None
+    if config.keypose_input:
+        keypose = batch["keypose"] + config.keypose_noise * batch["keypose_jitter"][:, None]
     return model(
         batch["static"],
         batch["wrist"],
@@ -100,4 +110,5 @@ def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor]) -> P
         action_mask=batch["action_mask"],
         latent_noise=batch.get("latent_noise"),
         decode_future=True,
+        keypose=keypose,
     )

@@ -22,11 +22,11 @@ from torch import nn
 from grmg.policy.config import PolicyConfig
 from grmg.policy.cvae import ActionCVAE
 from grmg.policy.feature_encoder import FeatureEncoder
-from grmg.policy.heads import FutureDecoder, ProgressHead
+from grmg.policy.heads import FutureDecoder, KeyposeHead, ProgressHead
 from grmg.policy.image_encoder import ImageEncoder, random_shift
 from grmg.policy.layers import Stack
 from grmg.policy.mask import TokenLayout
-from grmg.policy.state import normalise_arm, state_dim, state_features
+from grmg.policy.state import keypose_offset, normalise_arm, state_dim, state_features
 from grmg.text import EMBED_DIM
 
 
@@ -38,6 +38,7 @@ class PolicyOutput:
     mu: torch.Tensor | None  # (B, T, latent) posterior, when true chunks were given
     logvar: torch.Tensor | None
     future: dict[str, torch.Tensor] | None  # camera -> (B, T, P, patch*patch*3), when asked
+    keypose: torch.Tensor | None = None  # (B, T, 3) scaled offset to the next keypose, with a keypose head
 
 
 class PolicyModel(nn.Module):
@@ -59,6 +60,9 @@ class PolicyModel(nn.Module):
         self.action_head = ActionCVAE(config)
         self.progress_head = ProgressHead(d)
         self.future_head = FutureDecoder(config)
+        # Only configs that train it have the head, so earlier checkpoints keep their state dict.
+        self.keypose_head = KeyposeHead(d) if config.w_keypose > 0 else None
+        self.keypose_in = nn.Linear(3, d) if config.keypose_input else None
         self._masks: dict[tuple[int, str], torch.Tensor] = {}
         # An ablated input's parameters stay in the state dict (a full checkpoint initialises an
         # ablation and back) but are frozen: unused parameters that expect gradients break DDP.
@@ -91,12 +95,14 @@ class PolicyModel(nn.Module):
         action_mask: torch.Tensor | None = None,
         latent_noise: torch.Tensor | None = None,
         decode_future: bool = False,
+        keypose: torch.Tensor | None = None,
     ) -> PolicyOutput:
         """static, wrist (B, T, 3, S, S) uint8; states (B, T, 15) raw; goal (B, 3, S, S) uint8 (with a
         backbone: their features (B, T, C, m, m) and (B, C, m, m) instead, ``grmg.policy.features``);
         text (B, 384) pooled embeddings; has_text (B,) bool; actions (B, T, k, 7) env actions and
         action_mask (B, T, k) only in training (they feed the cVAE encoder); latent_noise (B, T, latent)
-        optionally the cVAE's standard-normal draws."""
+        optionally the cVAE's standard-normal draws; keypose (B, T, 3) the world-frame keypose the action
+        head is conditioned on (``keypose_input`` configs; None: the keypose head's own estimate)."""
         cfg, (b, t) = self.config, static.shape[:2]
         if t > cfg.history:
             raise ValueError(f"history of {t} steps is longer than the model's h={cfg.history}")
@@ -112,7 +118,7 @@ class PolicyModel(nn.Module):
         if cfg.use_goal_image:
             x = torch.cat([goal_tok + self.goal_emb, x], 1)
         h = self.trunk(x, self.mask(t, x.device))[:, self.layout.goal_tokens :].unflatten(1, (t, -1))
-        return self._heads(h, actions, action_mask, latent_noise, decode_future)
+        return self._heads(h, states, actions, action_mask, latent_noise, decode_future, keypose)
 
     def _image_tokens(self, static, wrist, goal, text, has_text):
         """(B, T, R, d) static and wrist tokens and (B, R, d) goal tokens."""
@@ -127,9 +133,16 @@ class PolicyModel(nn.Module):
         tokens = self.images(static_goal, "static")  # the goal is a static-camera frame
         return tokens[:, :t], self.images(wrist, "wrist"), tokens[:, t]
 
-    def _heads(self, h: torch.Tensor, actions, action_mask, latent_noise, decode_future: bool) -> PolicyOutput:
+    def _heads(self, h, states, actions, action_mask, latent_noise, decode_future: bool, keypose) -> PolicyOutput:
         b, t = h.shape[:2]
-        act = h[:, :, self.layout.index("act").start].flatten(0, 1)
+        act_token = h[:, :, self.layout.index("act").start]
+        estimate = None if self.keypose_head is None else self.keypose_head(act_token)
+        if self.keypose_in is not None:
+            assert estimate is not None
+            if keypose is None:  # its own estimate, as a fixed input: the head learns only from its target
+                keypose = states[..., :3] + estimate.detach() * self.config.keypose_scale
+            act_token = act_token + self.keypose_in(keypose_offset(keypose, states, self.config))
+        act = act_token.flatten(0, 1)
         chunk = valid = None
         if actions is not None:
             assert action_mask is not None
@@ -149,4 +162,5 @@ class PolicyModel(nn.Module):
             mu=unflat(mu),
             logvar=unflat(logvar),
             future=future,
+            keypose=estimate,
         )

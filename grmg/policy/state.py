@@ -84,6 +84,13 @@ def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     return torch.cat([dp, rot6, grip], -1)
 
 
+def keypose_offset(keypose: torch.Tensor, states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
+    """(B, T, 3) world-frame keypose, (B, T, 15) raw states -> (B, T, 3): the keypose as seen from
+    each step's EE, in its frame (the frame the actions are in) over ``state_pos_scale``."""
+    rot_t = quat_to_matrix(states[..., 3:7]).transpose(-1, -2)
+    return (rot_t @ (keypose - states[..., :3]).unsqueeze(-1)).squeeze(-1) / config.state_pos_scale
+
+
 def _arm_scale(config: PolicyConfig, like: torch.Tensor) -> torch.Tensor:
     p, r = config.action_pos_scale, config.action_rot_scale
     yaw = config.action_yaw_scale or r

@@ -54,6 +54,7 @@ def data_config(config: PolicyConfig, use_actions: bool = True) -> PolicyDataCon
         future_offset=config.future_offset,
         latent=config.latent,
         use_actions=use_actions,
+        goal_dropout=config.goal_dropout,
     )
 
 
@@ -119,7 +120,7 @@ class PolicyTask(TrainTask):
         return batch
 
     def loss(self, model: nn.Module, batch: Mapping[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        out = training_forward(model, batch)  # type: ignore[arg-type]
+        out = training_forward(model, batch, self.config)  # type: ignore[arg-type]
         total, terms = policy_loss(out, batch, self.config, count_mean=mean_over_ranks)
         return total, {k: v.detach() for k, v in terms.items()}
 
