@@ -234,6 +234,21 @@ def test_shutting_down_with_tabs_open_leaves_their_removed_panels_alone(bench, t
     watcher.close()
 
 
+def test_the_holder_leaving_with_another_tab_leaves_that_tabs_removed_panel_alone(bench, tab):
+    """Two tabs closing together: viser removes the watcher's panel, then the holder's departure
+    refreshes the panels before the watcher's own departure arrives (run_all's load run saw it raise)."""
+    watcher = ScriptedTab(bench.server)
+    wait_for(lambda: watcher.client_id in bench.arbiter._panels, "the watcher's panel")
+    holder = bench.server.get_clients()[bench.arbiter.holder]
+    text, button = bench.arbiter._panels[watcher.client_id]
+    text.remove()
+    button.remove()
+    bench.arbiter._disconnect(holder)  # raised "Cannot assign to 'content' on a removed GuiMarkdownHandle"
+    assert bench.arbiter.holder is None and watcher.client_id in bench.arbiter._panels
+    watcher.close()
+    wait_for(lambda: watcher.client_id not in bench.arbiter._panels, "the watcher's own departure")
+
+
 def test_the_tab_closing_while_the_server_stops_saves_the_episode_once(bench, tab):
     """The tab's departure and the shutdown both save a running recording as interrupted; when they
     race, one saves it and the other finds nothing to do (CI once saw the loser raise)."""

@@ -79,6 +79,10 @@ class ControlArbiter:
 
     def _refresh(self) -> None:
         for cid, (text, button) in self._panels.items():
+            # A tab that left at the same moment may have had its panel removed by viser before its own
+            # disconnect reaches us; viser refuses writes to removed handles (its only removal flag).
+            if text._impl.removed or button._impl.removed:
+                continue
             if cid == self.holder:
                 text.content = f"**You have control** (tab {cid})."
             elif self.holder is None:
