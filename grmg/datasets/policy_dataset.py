@@ -120,6 +120,8 @@ class PolicyDataset(Dataset):
         self.config = config
         self.skipped = skipped or []  # unreadable files of the folder, for the caller to report
         h = config.history
+        # Each step's next keypose, per episode: computed once, served with every window (action samples only).
+        self.keyposes = [next_keyposes(ep.actions, ep.states) for ep in episodes] if config.use_actions else []
         self.index = np.array(
             [(e, s) for e, ep in enumerate(episodes) for s in range(max(1, ep.length - h + 1))], dtype=np.int64
         )
@@ -165,7 +167,7 @@ class PolicyDataset(Dataset):
             action_mask = (chunk_steps < n) & step_mask[:, None]
             actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
             states = ep.states[np.minimum(steps, n - 1)]
-            keypose = next_keyposes(ep.actions, ep.states)[np.minimum(steps, n - 1)]
+            keypose = self.keyposes[e][np.minimum(steps, n - 1)]
         else:
             action_mask = np.zeros((h, k), dtype=bool)
             actions = np.zeros((h, k, ACTION_DIM), dtype=np.float32)

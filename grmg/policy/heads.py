@@ -25,10 +25,15 @@ from grmg.policy.image_encoder import CAMERA_IDS
 from grmg.policy.layers import Stack
 
 
+def _mlp(d_model: int, out: int) -> nn.Sequential:
+    """The read-out shape of the small heads: one hidden layer as wide as the trunk."""
+    return nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, out))
+
+
 class ProgressHead(nn.Module):
     def __init__(self, d_model: int) -> None:
         super().__init__()
-        self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 1))
+        self.mlp = _mlp(d_model, 1)
 
     def forward(self, feature: torch.Tensor) -> torch.Tensor:
         """(..., d_model) -> (...) progress in (0, 1)."""
@@ -38,7 +43,7 @@ class ProgressHead(nn.Module):
 class KeyposeHead(nn.Module):
     def __init__(self, d_model: int) -> None:
         super().__init__()
-        self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, 3))
+        self.mlp = _mlp(d_model, 3)
 
     def forward(self, feature: torch.Tensor) -> torch.Tensor:
         """(..., d_model) -> (..., 3) the keypose's world-frame offset from the EE, over keypose_scale."""

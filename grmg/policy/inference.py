@@ -22,7 +22,7 @@ from grmg.policy.config import PolicyConfig
 from grmg.policy.features import FrameFeatures
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.model import PolicyModel
-from grmg.policy.state import to_env_actions
+from grmg.policy.state import keypose_estimate, to_env_actions
 
 TASK_NAME = "policy"  # the checkpoint's "task" field
 KIND = "a policy one"  # how a refusal names what was expected
@@ -136,6 +136,6 @@ class Policy:
             keypose_in = torch.from_numpy(keypose).to(dev).expand(1, t, 3)
         out = self.model(static.to(dev), wrist.to(dev), states_in, goal_in.to(dev), text, has_text, keypose=keypose_in)
         if out.keypose is not None:
-            self.last_keypose = (states_in[0, -1, :3] + out.keypose[0, -1] * cfg.keypose_scale).cpu().numpy()
+            self.last_keypose = keypose_estimate(out.keypose[0, -1], states_in[0, -1], cfg).cpu().numpy()
         chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)
         return chunk.cpu().numpy(), float(out.progress[0, -1])

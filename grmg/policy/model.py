@@ -26,7 +26,7 @@ from grmg.policy.heads import FutureDecoder, KeyposeHead, ProgressHead
 from grmg.policy.image_encoder import ImageEncoder, random_shift
 from grmg.policy.layers import Stack
 from grmg.policy.mask import TokenLayout
-from grmg.policy.state import keypose_offset, normalise_arm, state_dim, state_features
+from grmg.policy.state import keypose_estimate, keypose_offset, normalise_arm, state_dim, state_features
 from grmg.text import EMBED_DIM
 
 
@@ -140,7 +140,7 @@ class PolicyModel(nn.Module):
         if self.keypose_in is not None:
             assert estimate is not None
             if keypose is None:  # its own estimate, as a fixed input: the head learns only from its target
-                keypose = states[..., :3] + estimate.detach() * self.config.keypose_scale
+                keypose = keypose_estimate(estimate.detach(), states, self.config)
             act_token = act_token + self.keypose_in(keypose_offset(keypose, states, self.config))
         act = act_token.flatten(0, 1)
         chunk = valid = None

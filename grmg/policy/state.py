@@ -84,6 +84,12 @@ def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     return torch.cat([dp, rot6, grip], -1)
 
 
+def keypose_estimate(head: torch.Tensor, states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
+    """(..., 3) keypose-head outputs (the world-frame offset over ``keypose_scale``), (..., 15) raw
+    states -> (..., 3) the world-frame keypose they estimate; the loss's target is its inverse."""
+    return states[..., :3] + head * config.keypose_scale
+
+
 def keypose_offset(keypose: torch.Tensor, states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     """(B, T, 3) world-frame keypose, (B, T, 15) raw states -> (B, T, 3): the keypose as seen from
     each step's EE, in its frame (the frame the actions are in) over ``state_pos_scale``."""
