@@ -292,6 +292,18 @@ def load_model_checkpoint(
     return config, weights
 
 
+def init_weights(model: torch.nn.Module, path: str | Path, task: str, what: str) -> torch.nn.Module:
+    """``model`` with the weights of checkpoint ``path`` (a ``--init``): refused with a one-line error
+    naming ``--init PATH`` if the checkpoint is another model's or its weights do not fit this config."""
+    source = f"--init {path}"
+    _, weights = load_model_checkpoint(path, task, what, source=source)
+    try:
+        model.load_state_dict(weights)
+    except RuntimeError as e:
+        raise ValueError(f"{source}: its weights do not fit this model config ({e})") from None
+    return model
+
+
 def prune(run_dir: str | Path, keep: int) -> None:
     """Delete all but the newest `keep` checkpoints, and temporary folders left by a crashed writer."""
     root = Path(run_dir) / CHECKPOINTS

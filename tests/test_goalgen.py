@@ -23,8 +23,9 @@ from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection, is_held_
 from grmg.generation import GenerateConfig, generate
 from grmg.goalgen import GoalGenerator, get_config
 from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, to_unit
-from grmg.goalgen.sampling import GoalSampler
+from grmg.goalgen.sampling import GoalSampler, sampler_timesteps
 from grmg.goalgen.train_task import GoalGenTask
+from grmg.pretrained import pretrained_dir
 from grmg.text import get_text_encoder
 from grmg.train import TrainConfig, Trainer
 
@@ -151,6 +152,61 @@ def test_tiny_model_overfits_a_few_samples(data: Path, params: dict) -> None:
         opt.step()
     after = fixed_loss()
     assert after < before / 4, (before, after)
+
+
+def test_a_sampler_timestep_share_trains_that_share_where_the_sampler_evaluates() -> None:
+    """With the one-step trailing sampler every closed-loop goal comes from timestep 999; a share of 0.5
+    puts about half of each batch there (uniform DDPM training: about 1 in 1000), the rest uniform."""
+    seen: list[torch.Tensor] = []
+
+    class Recorder(torch.nn.Module):
+        def forward(self, noisy, t, *_):
+            seen.append(t.clone())
+            return torch.zeros_like(noisy)
+
+    assert sampler_timesteps(get_config("tiny")).tolist() == [999]
+    assert sampler_timesteps(get_config("tiny", sample_steps=4)).tolist() == [999, 749, 499, 249]
+    b, args = (
+        4000,
+        (torch.zeros(4000, 3, 2, 2), torch.zeros(4000, 3, 2, 2), torch.zeros(4000, 1, 8), torch.ones(4000, 1)),
+    )
+    null = (torch.zeros(1, 1, 8), torch.ones(1, 1))
+    for share in (0.0, 0.5):
+        cfg = get_config("tiny", sampler_timestep_share=share)
+        focus = sampler_timesteps(cfg) if share else None
+        diffusion_loss(Recorder(), cfg, noise_scheduler(cfg), *args, *null, torch.Generator().manual_seed(0), focus)
+        at_last = float((seen[-1] == 999).float().mean())
+        assert at_last == pytest.approx(share, abs=0.03), (share, at_last)
+        assert len(seen[-1]) == b and int(seen[-1].min()) < 100  # the others stay spread over all timesteps
+    with pytest.raises(ValueError, match="sampler_timestep_share"):
+        get_config("tiny", sampler_timestep_share=1.5)
+
+
+def test_cli_sets_a_model_field_and_starts_from_another_run(data: Path, tmp_path: Path) -> None:
+    """`--set FIELD=VALUE` lands in the saved config; `--init RUN` starts from that run's EMA weights
+    (the first step's update is small, so the result is far closer to them than a fresh model is);
+    a policy checkpoint or a different size is refused with a line that names --init."""
+    base = ["train", "goalgen", "--data", str(data), "--config", "tiny", "--batch-size", "4", "--quiet"]
+    assert main([*base, "--out", str(tmp_path / "a"), "--steps", "2", "--set", "sampler_timestep_share=0.25"]) == 0
+    saved = json.loads((tmp_path / "a/checkpoints/step_00000002/config.json").read_text())["model"]
+    assert saved["sampler_timestep_share"] == 0.25
+    start = GoalGenerator.from_checkpoint(tmp_path / "a").model.state_dict()
+    assert (
+        main([*base, "--out", str(tmp_path / "b"), "--steps", "1", "--lr", "1e-6", "--init", str(tmp_path / "a")]) == 0
+    )
+    after = GoalGenerator.from_checkpoint(tmp_path / "b").model.state_dict()
+    fresh = GoalDiffusion(get_config("tiny")).state_dict()
+
+    def distance(w: dict) -> float:
+        return sum(float((w[k].float() - start[k].float()).abs().sum()) for k in start)
+
+    assert distance(after) < distance(fresh) / 100
+    with pytest.raises(SystemExit, match=r"--init .*not a goal generator"):
+        main([*base, "--out", str(tmp_path / "c"), "--steps", "1", "--init", str(pretrained_dir("default", "policy"))])
+    with pytest.raises(SystemExit, match=r"--init .*do not fit"):
+        main([*base, "--out", str(tmp_path / "d"), "--steps", "1", "--init", "default"])  # the shipped one is cpu-sized
+    with pytest.raises(SystemExit, match=r"--set 'nonsense=1'"):
+        main([*base, "--out", str(tmp_path / "e"), "--steps", "1", "--set", "nonsense=1"])
 
 
 def test_checkpoint_round_trip_grid_and_rerun_log(data: Path, tmp_path: Path) -> None:

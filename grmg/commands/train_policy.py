@@ -36,6 +36,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.datasets import default_cache_dir
     from grmg.policy.config import get_config
     from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
+    from grmg.pretrained import resolve
     from grmg.train.flags import config_from_args
 
     try:
@@ -48,7 +49,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
             stage=args.stage,
             fraction=args.fraction,
             variants=_names(args.variants),
-            init=args.init,
+            init=resolve(args.init, "policy") if args.init else None,
             cache_dir=args.cache or default_cache_dir(args.data),
             progress=not args.quiet,
             feature_jobs=args.feature_jobs,
@@ -78,7 +79,9 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--stage", choices=stages, default="pretrain", help="which data and objectives (above; default pretrain)"
     )
-    p.add_argument("--init", type=Path, metavar="CKPT", help="start from this checkpoint's (or run's) weights")
+    p.add_argument(
+        "--init", metavar="CKPT", help="start from this checkpoint's (or run's) weights (\"default\": the shipped one)"
+    )
     sizes = ["tiny", "tiny-lite0", "cpu", "cpu-vit", "gpu"]  # grmg.policy.config.CONFIGS (imports torch)
     p.add_argument(
         "--config",

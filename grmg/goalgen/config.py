@@ -9,13 +9,15 @@ pixels is cheaper than training an autoencoder first.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, replace
+
+from grmg.jsonconfig import JsonConfig
 
 TIMESTEP_SPACINGS = ("leading", "linspace", "trailing")
 
 
 @dataclass(frozen=True)
-class GoalGenConfig:
+class GoalGenConfig(JsonConfig):
     image_size: int = 64
     block_out_channels: tuple[int, ...] = (32, 64, 96, 128)
     # Which resolutions get self- and cross-attention (the mid block always has both). Only the 8x8 level
@@ -58,6 +60,11 @@ class GoalGenConfig:
     drop_both: float = 0.05
     use_progress: bool = True  # False: the paper's "w/o progress" ablation (bare instruction as prompt)
     goal_offset: tuple[int, int] = (7, 7)  # target = frame N ahead at 10 Hz (paper: 20-22 at 30 Hz)
+    # Share of each training batch whose diffusion timestep is one that the configured sampler
+    # evaluates (the rest uniform over all train_timesteps). The one-step sampler only ever asks the
+    # model at the last timestep, which uniform DDPM training visits once in a thousand samples; like
+    # diffusers' timestep-bias training options, this spends training where inference happens.
+    sampler_timestep_share: float = 0.0
 
     def __post_init__(self) -> None:
         if self.image_size % (2 ** (len(self.block_out_channels) - 1)):
@@ -76,19 +83,15 @@ class GoalGenConfig:
             raise ValueError(f"target must be 'image' or 'change'; got {self.target!r}")
         if self.prediction not in ("epsilon", "sample"):
             raise ValueError(f"prediction must be 'epsilon' or 'sample'; got {self.prediction!r}")
+        if not 0.0 <= self.sampler_timestep_share <= 1.0:
+            raise ValueError(f"sampler_timestep_share must be in [0, 1]; got {self.sampler_timestep_share}")
         if self.drop_text + self.drop_image + self.drop_both > 1:
             raise ValueError("classifier-free dropout probabilities sum to more than 1")
 
-    def to_json(self) -> dict:
-        return asdict(self)
-
     @classmethod
-    def from_json(cls, data: dict) -> GoalGenConfig:
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"goal generator config has unknown fields {unknown}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    def from_json(cls, data: dict, source: str = "goal generator config") -> GoalGenConfig:
+        """JSON has no tuples: the channel and level lists come back as the tuples the fields hold."""
+        return super().from_json({k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}, source)
 
     def dumps(self) -> str:
         return json.dumps(self.to_json(), indent=1)

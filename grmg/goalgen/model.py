@@ -102,11 +102,14 @@ def diffusion_loss(
     null_tokens: torch.Tensor,
     null_mask: torch.Tensor,
     generator: torch.Generator | None = None,
+    sampler_timesteps: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The MSE of the configured prediction (noise or clean target) on a batch. ``image`` and ``goal``
     are in [-1, 1]; ``null_*`` is the
     encoding of the empty prompt, which replaces the text of the text-dropped samples. ``model`` may be
-    a DistributedDataParallel wrapper, hence the separate ``config``; it is called exactly once."""
+    a DistributedDataParallel wrapper, hence the separate ``config``; it is called exactly once.
+    ``sampler_timesteps`` (those the configured sampler evaluates) receive a share
+    ``config.sampler_timestep_share`` of the samples; the others draw their timestep uniformly."""
     b, device = goal.shape[0], goal.device
     drop_text, drop_image = (m.to(device) for m in dropout_masks(b, config, generator))
     tokens = torch.where(drop_text[:, None, None], null_tokens.expand_as(text_tokens), text_tokens)
@@ -114,6 +117,11 @@ def diffusion_loss(
     cond = image * (~drop_image)[:, None, None, None]
     target = to_target(goal, image, config)
     noise = torch.randn(goal.shape, generator=generator).to(device)
-    t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(device)
+    t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator)
+    if sampler_timesteps is not None and config.sampler_timestep_share > 0:
+        at_sampler = torch.rand(b, generator=generator) < config.sampler_timestep_share
+        pick = sampler_timesteps.cpu()[torch.randint(0, len(sampler_timesteps), (b,), generator=generator)]
+        t = torch.where(at_sampler, pick, t)
+    t = t.to(device)
     noisy = scheduler.add_noise(target, noise, t)
     return F.mse_loss(model(noisy, t, cond, tokens, mask), noise if config.prediction == "epsilon" else target)

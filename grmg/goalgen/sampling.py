@@ -37,6 +37,13 @@ def make_scheduler(config: GoalGenConfig) -> Scheduler:
     return DDIMScheduler(**common, clip_sample=True, clip_sample_range=1.0)
 
 
+def sampler_timesteps(config: GoalGenConfig) -> torch.Tensor:
+    """The training timesteps the config's sampler evaluates, in order (one-step trailing: [999])."""
+    scheduler = make_scheduler(config)
+    scheduler.set_timesteps(config.sample_steps)
+    return scheduler.timesteps.long()
+
+
 def guidance_weights(text_guidance: float, image_guidance: float) -> tuple[float, float, float]:
     """The weights of e(img, txt), e(img, -) and e(-, -) in the guided prediction (they sum to one)."""
     return text_guidance, image_guidance - text_guidance, 1.0 - image_guidance

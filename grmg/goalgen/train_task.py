@@ -16,10 +16,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from grmg.checkpoint import init_weights
 from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import TASK_NAME, GoalGenerator
 from grmg.goalgen.model import GoalDiffusion, diffusion_loss, noise_scheduler, to_unit
+from grmg.goalgen.sampling import sampler_timesteps
 from grmg.images import enlarge_for_viewing
 from grmg.progress import progress_prompt
 from grmg.text import get_text_encoder
@@ -41,8 +43,10 @@ class GoalGenTask(TrainTask):
         cache_dir: str | Path | None = None,
         seed: int = 0,
         progress: bool = True,
+        init: str | Path | None = None,
     ) -> None:
-        """``progress``: a bar while the episodes load (`--quiet` turns it off)."""
+        """``progress``: a bar while the episodes load (`--quiet` turns it off); ``init``: a goal generator
+        checkpoint (or run) whose weights start the run, e.g. to train the shipped one further."""
         self.data = Path(data)
         self.progress = progress
         self.config = config
@@ -50,6 +54,8 @@ class GoalGenTask(TrainTask):
         self.cache_dir = cache_dir
         self.data_config = GoalGenDataConfig(config.image_size, config.goal_offset, seed)
         self.scheduler = noise_scheduler(config)
+        self.sampler_timesteps = sampler_timesteps(config) if config.sampler_timestep_share else None
+        self.init = init
         self._rerun = None
         self._grid_samples: list[dict] | None = None
 
@@ -57,7 +63,8 @@ class GoalGenTask(TrainTask):
         return self.config.to_json()
 
     def build_model(self) -> nn.Module:
-        return GoalDiffusion(self.config)
+        model = GoalDiffusion(self.config)
+        return model if self.init is None else init_weights(model, self.init, self.name, "a goal generator")
 
     def _dataset(self, split: str) -> GoalGenDataset:
         selection = replace(self.selection, split=split)
@@ -95,6 +102,7 @@ class GoalGenTask(TrainTask):
             emb.mask.to(device),
             null.tokens.to(device),
             null.mask.to(device),
+            sampler_timesteps=self.sampler_timesteps,
         )
         return loss, {}
 

@@ -27,7 +27,7 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
-from grmg.checkpoint import load_model_checkpoint
+from grmg.checkpoint import init_weights
 from grmg.datasets import PolicyDataConfig, PolicyDataset, Selection
 from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
@@ -88,13 +88,7 @@ class PolicyTask(TrainTask):
 
     def build_model(self) -> nn.Module:
         model = PolicyModel(self.config)
-        if self.init is not None:
-            _, weights = load_model_checkpoint(self.init, self.name, KIND, source=f"--init {self.init}")
-            try:
-                model.load_state_dict(weights)
-            except RuntimeError as e:
-                raise ValueError(f"--init {self.init}: its weights do not fit this model config ({e})") from None
-        return model
+        return model if self.init is None else init_weights(model, self.init, self.name, KIND)
 
     def dataset(self) -> Dataset:
         shape = data_config(self.config, use_actions=self.stage != "video")
