@@ -29,7 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared report.py
 
 import numpy as np
-from report import RESULTS, add_out_option, add_policy_options, named_policies, save
+from report import RESULTS, add_out_option, add_policy_options, named_policies, save, shown
 
 from grmg.agents.factory import GRMGAgentFactory
 from grmg.agents.grmg_agent import GOAL_SOURCES, GRMGSettings
@@ -92,6 +92,9 @@ def main() -> int:
     ap.add_argument(
         "--goal-source", default="oracle", choices=GOAL_SOURCES, help="the agent's goal images (default oracle)"
     )
+    ap.add_argument(
+        "--goalgen", default="default", help="goal generator for --goal-source generated: default or a run folder"
+    )
     add_out_option(ap, RESULTS / "grasp_tracking")
     args = ap.parse_args()
     env = TabletopEnv(EnvConfig(variant="A"))
@@ -99,7 +102,7 @@ def main() -> int:
     expert = closing_positions(env, ExpertAgent, args.task, seeds)
     rows = {"expert": tracking(expert["closed"], expert["block"]) | {"success": float(expert["success"].mean())}}
     for name, path in named_policies(args):
-        factory = GRMGAgentFactory(path, "default", GRMGSettings(goal_source=args.goal_source))
+        factory = GRMGAgentFactory(path, args.goalgen, GRMGSettings(goal_source=args.goal_source))
         found = closing_positions(env, factory, args.task, seeds)
         rows[name] = tracking(found["closed"], found["block"]) | {"success": float(found["success"].mean())}
         for when in ("start", "close"):
@@ -114,6 +117,7 @@ def main() -> int:
         "",
         f"`python benchmarks/studies/grasp_tracking.py --task {args.task} --resets {args.resets} "
         f"--goal-source {args.goal_source} "
+        + ("" if args.goalgen == "default" else f"--goalgen {shown(args.goalgen)} ")
         + " ".join(f'--policy "{p}"' for p in args.policy)
         + "` (policies other than default are run folders by name)",
         "",
@@ -132,7 +136,8 @@ def main() -> int:
         f"The blocks' positions spread by {rows['expert']['block_spread_x_cm']:.1f} cm in x and "
         f"{rows['expert']['block_spread_y_cm']:.1f} cm in y (standard deviation over the resets).",
     ]
-    meta = {"task": args.task, "resets": args.resets, "goal_source": args.goal_source, "seeds": seeds, "rows": rows}
+    meta = {"task": args.task, "resets": args.resets, "goal_source": args.goal_source, "seeds": seeds, "rows": rows,
+            "goalgen": shown(args.goalgen)}  # fmt: skip
     save(args.out, "\n".join(lines) + "\n", meta)
     return 0
 

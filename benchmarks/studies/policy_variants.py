@@ -6,10 +6,11 @@
 
 Each ``--variant`` is ``NAME=POLICY [grmg eval arguments]``: POLICY is ``default`` (the shipped
 checkpoint) or a run folder under ``--runs``, the arguments go to `grmg eval` (``--ensemble``,
-``--regenerate-every 3``, ...). Every variant runs `grmg eval --mode tasks` on variant A with the
-shipped goal generator, one process each, from the same resets: seeds from 5000, apart from the
-seeds 0.. that the shipped agent's study (agent_tasks.py) reports on, so choosing settings here never
-looks at the resets the reported numbers come from. The default tasks are the ones the shipped agent
+``--regenerate-every 3``, ``--sample-steps 4``, ...; ``--goalgen NAME`` names a goal generator run
+under ``--runs`` the same way). Every variant runs `grmg eval --mode tasks` on variant A, with the
+shipped goal generator unless it names another, one process each, from the same resets: seeds from
+5000, apart from the seeds 0.. that the shipped agent's study (agent_tasks.py) reports on, so choosing
+settings here never looks at the resets the reported numbers come from. The default tasks are the ones the shipped agent
 is weakest at (lifting, placing, stacking, two pushes, the left door). Reports are kept in the work
 folder and reused by reruns. Writes benchmarks/results/policy_variants.{md,json}.
 """
@@ -38,11 +39,22 @@ def variant_command(spec: str, args: argparse.Namespace) -> tuple[str, list[str]
     words = shlex.split(rest)
     if not sep or not name.strip() or not words:
         raise SystemExit(f"--variant {spec!r}: expected NAME=POLICY [grmg eval arguments]")
-    policy = words[0] if words[0] == "default" else str(args.runs / words[0])
+    policy, extra = in_runs(words[0], args.runs), words[1:]
+    goalgen = "default"
+    if "--goalgen" in extra:  # a goal generator run by name, like the policy
+        at = extra.index("--goalgen")
+        if at + 1 == len(extra):
+            raise SystemExit(f"--variant {spec!r}: --goalgen needs a run name or default")
+        goalgen, extra = in_runs(extra[at + 1], args.runs), extra[:at] + extra[at + 2 :]
     cmd = ["eval", "--variant", "A", "--mode", "tasks", "--workers", "1", "--quiet", "--resets", str(args.resets),
            "--seed", str(args.seed), "--tasks", args.tasks, "--agent", "grmg", "--policy", policy,
-           "--goalgen", "default", *words[1:]]  # fmt: skip
+           "--goalgen", goalgen, *extra]  # fmt: skip
     return name.strip(), cmd
+
+
+def in_runs(name: str, runs: Path) -> str:
+    """``default`` (the shipped checkpoint) as it is, any other name as a run folder under ``runs``."""
+    return name if name == "default" else str(runs / name)
 
 
 def main() -> int:
@@ -66,7 +78,7 @@ def main() -> int:
     names = list(reports)
     tasks = list(reports[names[0]]["per_task"])
     lines = [
-        f"# Policy variants on the shipped agent's weakest tasks (A, {args.resets} resets from seed {args.seed})",
+        f"# Agent variants on the shipped agent's weakest tasks (A, {args.resets} resets from seed {args.seed})",
         "",
         "| task | " + " | ".join(names) + " |",
         "|---|" + "---|" * len(names),
@@ -77,7 +89,7 @@ def main() -> int:
         ]
         lines.append(f"| {task} | " + " | ".join(cells) + " |")
     lines.append("| mean | " + " | ".join(f"{100 * r['mean_task_success']:.0f}%" for r in reports.values()) + " |")
-    lines += ["", "## Commands (policies are run folders by name)", ""]
+    lines += ["", "## Commands (policies and goal generators other than default are run folders by name)", ""]
     lines += [f"- {name}: `{r['command']}` ({r['command_wall_s'] / 60:.1f} min)" for name, r in reports.items()]
     data = {name: {k: r[k] for k in ("per_task", "mean_task_success", "command")} for name, r in reports.items()}
     save(args.out, "\n".join(lines) + "\n", {"resets": args.resets, "seed": args.seed, "variants": data})
