@@ -51,4 +51,11 @@ def _parse(kind: Any, text: str, where: str) -> Any:
             return kind(text)
         except ValueError:
             raise ValueError(f"{where}: expected a value of type {kind.__name__}") from None
+    if typing.get_origin(kind) is tuple:  # "7,7" for a tuple[int, int] or tuple[int, ...]
+        items = typing.get_args(kind)
+        parts = [part.strip() for part in text.split(",")]
+        element = items[0] if items else str
+        if items and items[-1] is not Ellipsis and len(items) != len(parts):
+            raise ValueError(f"{where}: expected {len(items)} comma-separated values")
+        return tuple(_parse(element, part, where) for part in parts)
     raise ValueError(f"{where}: this field ({kind}) cannot be set from the command line")

@@ -182,6 +182,19 @@ def test_a_sampler_timestep_share_trains_that_share_where_the_sampler_evaluates(
         get_config("tiny", sampler_timestep_share=1.5)
 
 
+def test_tuple_fields_are_set_as_comma_separated_values() -> None:
+    """`--set goal_offset=1000,1000` (a goal at the episode's end: the offset is clamped to its last
+    frame) and `--set block_out_channels=...` parse to the tuples the fields hold; a wrong count or type
+    is refused with the setting named."""
+    cfg = get_config("tiny").with_settings(["goal_offset=1000,1000", "block_out_channels=8,16"])
+    assert cfg.goal_offset == (1000, 1000) and cfg.block_out_channels == (8, 16)
+    assert type(cfg).from_json(json.loads(cfg.dumps())) == cfg
+    with pytest.raises(ValueError, match=r"'goal_offset=7': expected 2 comma-separated values"):
+        get_config("tiny").with_settings(["goal_offset=7"])
+    with pytest.raises(ValueError, match=r"'block_out_channels=8,x': expected a value of type int"):
+        get_config("tiny").with_settings(["block_out_channels=8,x"])
+
+
 def test_cli_sets_a_model_field_and_starts_from_another_run(data: Path, tmp_path: Path) -> None:
     """`--set FIELD=VALUE` lands in the saved config; `--init RUN` starts from that run's EMA weights
     (the first step's update is small, so the result is far closer to them than a fresh model is);
