@@ -9,7 +9,7 @@ same frames of DATA's held-out episodes (``--split all``: every episode, for a f
 episodes none of the runs trained on), next to the trivial generator that returns the current frame,
 on the full frame (MSE, PSNR of the mean MSE, SSIM) and on the changed region (PSNR), with each
 region's difference from copying in dB. ``--sampling ddim10`` scores every run with 10 DDIM steps at
-the guidance below; ``saved``, with the sampling settings each checkpoint saved (what the agent uses).
+guidance 7.5 / 2.5; ``saved``, with the sampling settings each checkpoint saved (what the agent uses).
 A guidance sweep on the first ``--sweep-samples`` frames shows how much the two scales matter. Each
 run's model config (parameterisation), steps, first/last logged loss and logged training throughput
 are read from its folder.
@@ -38,7 +38,15 @@ from grmg.evaluation.goal_metrics import GoalImageScores
 from grmg.goalgen import GoalGenerator
 from grmg.pretrained import resolve
 
-SAMPLINGS = {"ddim10": {"sampler": "ddim", "sample_steps": 10}, "saved": {}}  # ddim10: one sampler for every run
+# ddim10: one sampling for every run, the one both models shipped with at first (DDIM's own "leading" spacing).
+DDIM10 = {
+    "sampler": "ddim",
+    "sample_steps": 10,
+    "timestep_spacing": "leading",
+    "text_guidance": 7.5,
+    "image_guidance": 2.5,
+}
+SAMPLINGS = {"ddim10": DDIM10, "saved": {}}
 SWEEP = ((7.5, 2.5), (3.0, 1.5), (1.5, 1.2), (1.0, 1.0))  # (text, image) guidance
 
 
@@ -93,7 +101,8 @@ def main() -> int:
         copy = report.copy_current_frame  # the same frames for every run
         sweep = []
         for text, image in SWEEP[: 0 if args.sweep_samples == 0 else None]:
-            g = GoalGenerator.from_checkpoint(run, device="cpu", **sampling, text_guidance=text, image_guidance=image)
+            guidance = {"text_guidance": text, "image_guidance": image}
+            g = GoalGenerator.from_checkpoint(run, device="cpu", **(sampling | guidance))
             s = evaluate_goal_images(g, args.data, replace(settings, samples=args.sweep_samples), progress=False)
             sweep.append({"text_guidance": text, "image_guidance": image, **s.generated.to_json()})
         info = run_info(run)
