@@ -1,8 +1,8 @@
 """Does the policy go where the block is? Where it first closes the gripper, against the block.
 
     MUJOCO_GL=egl python benchmarks/studies/grasp_tracking.py --runs RUNS \\
-        --policy "shipped=default" --policy "keypoints=kp16" [--task lift_red_block] [--resets 16] \
-        [--goal-source oracle] [--out STEM]
+        --policy "shipped=default" --policy "keypoints=kp16" [--task lift_red_block] [--resets 16] \\
+        [--goal-source oracle] [--goalgen default] [--out STEM]
 
 Success rates say *that* block tasks fail; this says *how*. For each policy, ``--resets`` feasible
 resets of ``--task`` on variant A (seeds from 100, apart from the reported studies' 0..9 and the

@@ -34,7 +34,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def register(train_sub: argparse._SubParsersAction) -> None:
-    from grmg.train.flags import RESUME_HELP, add_config_flags
+    from grmg.train.flags import INIT_HELP, RESUME_HELP, add_config_flags
 
     p = train_sub.add_parser(
         "goalgen",
@@ -54,9 +54,7 @@ def register(train_sub: argparse._SubParsersAction) -> None:
         metavar="FIELD=VALUE",
         help="change one model field of --config (repeatable), e.g. --set sampler_timestep_share=0.5",
     )
-    p.add_argument(
-        "--init", metavar="CKPT", help="start from this checkpoint's (or run's) weights (\"default\": the shipped one)"
-    )
+    p.add_argument("--init", metavar="CKPT", help=INIT_HELP)
     p.add_argument("--resume", action="store_true", help=RESUME_HELP)
     p.add_argument("--variants", help="comma-separated scene variants to train on (default: all in the folder)")
     p.add_argument("--holdout", type=float, default=0.1, help="fraction of episodes held out by id (default 0.1)")

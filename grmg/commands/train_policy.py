@@ -65,7 +65,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def register(models: argparse._SubParsersAction) -> None:
-    from grmg.train.flags import RESUME_HELP, add_config_flags
+    from grmg.train.flags import INIT_HELP, RESUME_HELP, add_config_flags
 
     p = models.add_parser(
         "policy",
@@ -79,9 +79,7 @@ def register(models: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--stage", choices=stages, default="pretrain", help="which data and objectives (above; default pretrain)"
     )
-    p.add_argument(
-        "--init", metavar="CKPT", help="start from this checkpoint's (or run's) weights (\"default\": the shipped one)"
-    )
+    p.add_argument("--init", metavar="CKPT", help=INIT_HELP)
     sizes = ["tiny", "tiny-lite0", "cpu", "cpu-vit", "gpu"]  # grmg.policy.config.CONFIGS (imports torch)
     p.add_argument(
         "--config",

@@ -26,7 +26,7 @@ from grmg.policy.config import PolicyConfig
 from grmg.policy.cvae import kl_to_standard_normal
 from grmg.policy.heads import normalised_patches
 from grmg.policy.model import PolicyModel, PolicyOutput
-from grmg.policy.state import normalise_arm
+from grmg.policy.state import keypose_target, normalise_arm
 from grmg.sim.cameras import CAMERAS
 
 
@@ -56,8 +56,8 @@ def masked_terms(
         "progress": ((out.progress - batch["progress"]).square(), batch["progress_mask"]),
     }
     if out.keypose is not None:
-        offset = (batch["keypose"] - batch["states"][..., :3]) / config.keypose_scale
-        keypose = F.smooth_l1_loss(out.keypose, offset, reduction="none").mean(-1)
+        target = keypose_target(batch["keypose"], batch["states"], config)
+        keypose = F.smooth_l1_loss(out.keypose, target, reduction="none").mean(-1)
         masked["keypose"] = (keypose, action_mask[..., 0])
     for cam in CAMERAS:
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)

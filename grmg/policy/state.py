@@ -84,9 +84,15 @@ def relative_state(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
     return torch.cat([dp, rot6, grip], -1)
 
 
+def keypose_target(keypose: torch.Tensor, states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
+    """(..., 3) world-frame keypose, (..., 15) raw states -> (..., 3) what the keypose head is trained
+    to output: the keypose's world-frame offset from the EE over ``keypose_scale``."""
+    return (keypose - states[..., :3]) / config.keypose_scale
+
+
 def keypose_estimate(head: torch.Tensor, states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
-    """(..., 3) keypose-head outputs (the world-frame offset over ``keypose_scale``), (..., 15) raw
-    states -> (..., 3) the world-frame keypose they estimate; the loss's target is its inverse."""
+    """(..., 3) keypose-head outputs, (..., 15) raw states -> (..., 3) the world-frame keypose they
+    estimate: the inverse of ``keypose_target``."""
     return states[..., :3] + head * config.keypose_scale
 
 

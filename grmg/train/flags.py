@@ -35,6 +35,7 @@ FLAG_HELP = {
 }
 
 RESUME_HELP = "continue from the run folder's newest intact checkpoint (damaged ones are skipped with a warning)"
+INIT_HELP = "start from this checkpoint's (or run's) weights (\"default\": the shipped one)"
 
 
 def _optional_float(text: str) -> float | None:
