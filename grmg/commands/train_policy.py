@@ -17,7 +17,9 @@ Train the multi-modal goal-conditioned policy on the episodes of a recordings fo
 Each sample is a window of h steps (both cameras, the state, the next k actions) with a goal image
 that is a real frame 1-25 steps after the window. --fraction 0.1 keeps the first 10% of each task's
 fully-annotated episodes (the paper's data-scarcity setting). --no-text and --no-goal-image are the
-paper's ablations (goal image only; text only, GR-1-like). --set FIELD=VALUE changes one field of the
+paper's ablations (goal image only; text only, GR-1-like). --set generated_goals=0.5 gives half
+the windows the goal that a goal generator (--goalgen, default the shipped one) makes from a frame
+just before them, as in closed loop, instead of the real future frame. --set FIELD=VALUE changes one field of the
 model size (grmg/policy/config.py), for a sweep: --set history=6 --set w_gripper=0.3.
 
 The run folder OUT gets log.jsonl and checkpoints/step_*/ (config.json, model.safetensors with the
@@ -31,6 +33,13 @@ def _names(text: str | None) -> tuple[str, ...] | None:
     return tuple(p.strip().upper() for p in text.split(",") if p.strip()) if text else None
 
 
+def _goal_generator(name: str):  # -> GoalGenerator, imported lazily like the rest of torch
+    from grmg.goalgen import GoalGenerator
+    from grmg.pretrained import resolve
+
+    return GoalGenerator.from_checkpoint(resolve(name, "goalgen"))
+
+
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.commands.fit import fit_or_exit
     from grmg.datasets import default_cache_dir
@@ -39,10 +48,15 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.pretrained import resolve
     from grmg.train.flags import config_from_args
 
+    if not args.data.is_dir():
+        raise SystemExit(f"grmg train policy: --data {args.data} is not a folder")
     try:
         model = get_config(args.config).with_settings(args.set or [])
         model = model.with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
         train = config_from_args(args, TRAIN_PRESETS[args.config])
+        if args.goalgen and not model.generated_goals:
+            raise ValueError("--goalgen makes the goals of --set generated_goals=P; without a share it is never used")
+        goal_generator = _goal_generator(args.goalgen or "default") if model.generated_goals else None
         task = PolicyTask(
             data=args.data,
             config=model,
@@ -53,11 +67,10 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
             cache_dir=args.cache or default_cache_dir(args.data),
             progress=not args.quiet,
             feature_jobs=args.feature_jobs,
+            goal_generator=goal_generator,
         )
     except (TypeError, ValueError) as e:
         raise SystemExit(f"grmg train policy: {e}") from None
-    if not args.data.is_dir():
-        raise SystemExit(f"grmg train policy: --data {args.data} is not a folder")
     result = fit_or_exit("grmg train policy", task, train, args.out, args.resume, args.quiet)
     if result.rank == 0:
         print(f"trained the policy ({args.config}, {args.stage}) to step {result.step}; checkpoint {result.checkpoint}")
@@ -93,6 +106,12 @@ def register(models: argparse._SubParsersAction) -> None:
         action="append",
         metavar="FIELD=VALUE",
         help="change one model field of --config (repeatable), e.g. --set wrist_size=96 --set chunk=8",
+    )
+    p.add_argument(
+        "--goalgen",
+        metavar="CKPT",
+        help="goal generator (checkpoint, run folder or default) whose goals train the share of windows "
+        "that --set generated_goals=P asks for (default: the shipped one)",
     )
     p.add_argument("--fraction", type=float, default=1.0, help="share of each task's full episodes (default 1)")
     p.add_argument("--variants", metavar="A,B,C", help="scene variants to train on (default: all in the folder)")

@@ -14,7 +14,8 @@ mostly resembles the current frame; these windows make it find the block from th
 the scene.
 
 With ``truncate`` (the default) each sample keeps only its first ``T`` steps, ``T`` uniform in
-1..h, and anchors the goal to step ``T-1``: the steps after it are switched off by the masks. The
+1..h, and anchors the goal to step ``T-1`` (episode frame ``anchor``): the steps after it are
+switched off by the masks. The
 agent asks for an action at history position ``T-1`` with a goal 1-7 steps ahead whenever a subtask
 is younger than h steps; without truncation position ``j`` only ever saw goals at least ``h-j``
 steps ahead, so that input was never trained.
@@ -195,5 +196,6 @@ class PolicyDataset(Dataset):
             episode=ep.meta.id,
             start=s,
             goal_frame=goal_at,
+            anchor=last,
         )
         return sample

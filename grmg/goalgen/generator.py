@@ -10,6 +10,9 @@ device, the scheduler built once (grmg.goalgen.sampling).
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -53,6 +56,16 @@ class GoalGenerator:
         null = self.text.encode([""])
         self._null = null.tokens.to(self.device), null.mask.to(self.device)
         self._sample = GoalSampler(self.model)
+
+    @functools.cached_property
+    def fingerprint(self) -> str:
+        """12 hex digits naming the weights and the sampling settings: what a cache of this
+        generator's goals is keyed by (grmg/policy/generated_goals.py)."""
+        digest = hashlib.sha1(json.dumps(self.config.to_json(), sort_keys=True).encode())
+        for name, tensor in sorted(self.model.state_dict().items()):
+            digest.update(name.encode())
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+        return digest.hexdigest()[:12]
 
     def prompts(self, instructions: Sequence[str], progress: Sequence[float]) -> list[str]:
         """Progress in [0, 1] is floored to its bin (grmg/progress.py); ignored by a no-progress model."""

@@ -69,6 +69,8 @@ class PolicyConfig(JsonConfig):
     resampler_layers: int = 1
     shift_augment: int = 4  # training-time random shift of the input images, in pixels (0: off)
     goal_dropout: float = 0.0  # training: share of windows whose goal is their current frame (PolicyDataConfig)
+    generated_goals: float = 0.0  # training: share of windows whose goal the goal generator made from a
+    # frame just before it, as in closed loop (grmg/policy/generated_goals.py; needs a backbone)
     # Frozen pretrained backbone (grmg/policy/backbone.py) instead of the ViT: "" trains the ViT from
     # scratch on image_size pixels; "efficientnet-lite0" ("-s8") feeds the resampler the frozen
     # ImageNet network's stride-16 (stride-8) features of each camera at its own size, computed once
@@ -147,6 +149,12 @@ class PolicyConfig(JsonConfig):
             raise ValueError("PolicyConfig.keypose_input needs w_keypose > 0: the estimate comes from the keypose head")
         if not 0 <= self.goal_dropout <= 1:
             raise ValueError(f"PolicyConfig.goal_dropout must be in 0..1, got {self.goal_dropout}")
+        if not 0 <= self.generated_goals <= 1:
+            raise ValueError(f"PolicyConfig.generated_goals must be in 0..1, got {self.generated_goals}")
+        if self.generated_goals and not self.backbone:
+            raise ValueError(
+                "PolicyConfig.generated_goals needs a backbone: the generated goals are cached as its features"
+            )
         if self.keypose_noise < 0:
             raise ValueError(f"PolicyConfig.keypose_noise must be >= 0, got {self.keypose_noise}")
         if self.keypose_scale <= 0:

@@ -89,10 +89,14 @@ class Jitter:
         return (np.clip(x, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
+def episode_seed(meta: EpisodeMeta) -> int:
+    """A seed from the episode id alone, so whatever is cached for an episode is reproducible."""
+    return int.from_bytes(hashlib.sha1(meta.id.encode()).digest()[:4], "little")
+
+
 def copy_jitters(meta: EpisodeMeta, copies: int) -> list[Jitter]:
-    """Copy 0 is untouched; the others derive from the episode id alone, so a cache is reproducible."""
-    seed = int.from_bytes(hashlib.sha1(meta.id.encode()).digest()[:4], "little")
-    rng = np.random.default_rng([CACHE_VERSION, seed])
+    """Copy 0 is untouched; the others derive from the episode id alone."""
+    rng = np.random.default_rng([CACHE_VERSION, episode_seed(meta)])
     return [Jitter()] + [Jitter.draw(rng) for _ in range(copies - 1)]
 
 
@@ -179,7 +183,8 @@ def fill_cache_parallel(folder: str | Path, features: str | Path, config: Policy
 
 class FeatureWindows(Dataset):
     """``PolicyDataset`` windows with the cameras and the goal as cached backbone features: the
-    same steps, goal frame, masks and targets; only ``static``, ``wrist`` and ``goal`` change."""
+    same steps, goal frame, masks and targets; only ``static``, ``wrist`` and ``goal`` change, and
+    ``copy`` says which cached copy they come from."""
 
     def __init__(self, windows: PolicyDataset, cache: FeatureCache, progress: bool = False) -> None:
         self.windows = windows
@@ -200,6 +205,7 @@ class FeatureWindows(Dataset):
         sample["static"] = np.array(feats["static"][copy, steps])
         sample["wrist"] = np.array(feats["wrist"][copy, steps])
         sample["goal"] = np.array(feats["goal"][copy, sample["goal_frame"]])
+        sample["copy"] = copy
         return sample
 
 

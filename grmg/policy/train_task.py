@@ -33,6 +33,7 @@ from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
 from grmg.policy.config import PolicyConfig
 from grmg.policy.features import FeatureCache, FeatureWindows, fill_cache_parallel
+from grmg.policy.generated_goals import GeneratedGoalCache, GeneratedGoalWindows, GoalMaker
 from grmg.policy.inference import KIND, TASK_NAME
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
 from grmg.policy.losses import policy_loss, training_forward
@@ -77,11 +78,14 @@ class PolicyTask(TrainTask):
     text_encoder: SentenceEncoder | None = None  # None: the frozen MiniLM on the CPU
     progress: bool = True  # bars while the backbone-feature cache is built (`--quiet` turns them off)
     feature_jobs: int = 1  # processes that fill the backbone-feature cache before training (1: in this one)
+    goal_generator: GoalMaker | None = None  # makes the generated goals of config.generated_goals
 
     name = TASK_NAME
 
     def __post_init__(self) -> None:
         self.selection = stage_selection(self.stage, self.fraction, self.variants)
+        if self.config.generated_goals and self.goal_generator is None:
+            raise ValueError("generated_goals > 0 needs a goal generator to make them")
 
     def model_config(self) -> dict[str, Any]:
         return self.config.to_json()
@@ -104,7 +108,12 @@ class PolicyTask(TrainTask):
         cache = FeatureCache(features, self.config)
         if self.feature_jobs > 1 and any(cache.missing(ep.meta, ep.length) for ep in ds.episodes):
             fill_cache_parallel(self.data, features, self.config, self.feature_jobs)  # no processes for a full cache
-        return FeatureWindows(ds, cache, progress=self.progress)
+        windows = FeatureWindows(ds, cache, progress=self.progress)
+        if not self.config.generated_goals:
+            return windows
+        assert self.goal_generator is not None
+        generated = GeneratedGoalCache(cache, self.config, self.goal_generator)
+        return GeneratedGoalWindows(windows, generated, self.config.generated_goals, progress=self.progress)
 
     def collate(self, samples: list[Any]) -> dict[str, Any]:
         batch = default_collate(samples)
