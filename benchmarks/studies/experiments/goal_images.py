@@ -17,7 +17,6 @@ import tables
 
 PAPER = {"with progress": (19.12, 0.730), "w/o progress": (18.82, 0.721)}
 COPY = tables.COPY
-HEADERS = ["goal generator", "MSE", "PSNR (dB)", "SSIM"]
 
 
 def main() -> None:
@@ -37,7 +36,9 @@ def main() -> None:
         on_d[COPY].append(x.copy_current(goalgen, test, "all", seed))
     sections = []
     for title, rows in (("Held-out episodes of A-C", held), ("Variant D (never trained on)", on_d)):
-        sections.append(tables.markdown_table(title, HEADERS, tables.goal_rows(rows)).replace("# ", "## ", 1))
+        sections.append(
+            tables.markdown_table(title, tables.GOAL_HEADERS, tables.goal_rows(rows)).replace("# ", "## ", 1)
+        )
     paper = ", ".join(f"{k} PSNR {p:.2f} / SSIM {s:.3f}" for k, (p, s) in PAPER.items())
     reading = []
     for where, rows in (("held-out A-C", held), ("D", on_d)):

@@ -58,9 +58,9 @@ def main() -> None:
     sections, reading = [], []
     for where in goals:
         sections.append(
-            tables.markdown_table(
-                f"Goal images, {where}", ["goal generator", "MSE", "PSNR (dB)", "SSIM"], tables.goal_rows(goals[where])
-            ).replace("# ", "## ", 1)
+            tables.markdown_table(f"Goal images, {where}", tables.GOAL_HEADERS, tables.goal_rows(goals[where])).replace(
+                "# ", "## ", 1
+            )
         )
         sections.append(tables.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):

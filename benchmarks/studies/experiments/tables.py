@@ -78,6 +78,10 @@ def full_frame(report: dict) -> dict:
     return report["generated"]["full"]
 
 
+# The full frame's scores; PSNR of the mean MSE, so a frame where nothing moved cannot inflate it.
+GOAL_HEADERS = ["goal generator", "MSE (full frame)", "PSNR of the mean MSE (dB)", "SSIM"]
+
+
 def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
     """MSE, PSNR and SSIM, each the mean ± sd over seeds (the value alone for one seed)."""
     out = []
