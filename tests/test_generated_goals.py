@@ -63,7 +63,7 @@ def test_generated_goals_are_cached_per_generator_and_served_in_the_cameras_copy
     cache = FeatureCache(tmp_path / "f", LITE)
     features = FeatureWindows(windows, cache)
     generator = untrained_generator(0)
-    generated = GeneratedGoalCache(cache, LITE, generator)
+    generated = GeneratedGoalCache(cache, generator)
     ep = windows.episodes[0]
     goals = generated.load(ep.path, ep.meta, ep.length)
     # The cached rows are the generator's goals from every STRIDE-th frame, jittered like the cameras, encoded.
@@ -77,7 +77,7 @@ def test_generated_goals_are_cached_per_generator_and_served_in_the_cameras_copy
     for copy, jitter in enumerate(copy_jitters(ep.meta, LITE.feature_copies)):
         np.testing.assert_allclose(goals[copy], encode(backbone, jitter.apply(made)), atol=2e-3)
     # Another generator's goals go to another file; this one's are computed once.
-    other = GeneratedGoalCache(cache, LITE, untrained_generator(1))
+    other = GeneratedGoalCache(cache, untrained_generator(1))
     assert other.path(ep.meta, ep.length) != generated.path(ep.meta, ep.length)
     stamp = generated.path(ep.meta, ep.length).stat().st_mtime_ns
     generated.load(ep.path, ep.meta, ep.length)

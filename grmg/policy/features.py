@@ -142,18 +142,22 @@ class FeatureCache:
         return {role: arrays[target] for role, target in targets.items()}
 
     def _compute(self, path: Path, meta: EpisodeMeta, targets: dict[str, Path]) -> None:
-        if self._backbone is None:
-            self._backbone = load_backbone(self.backbone_name).to(memory_format=torch.channels_last)
         images = read_episode(path).images
-        jitters = copy_jitters(meta, self.copies)
         for role, target in targets.items():
             frames = np.stack([resize_square(f, self.sizes[role]) for f in images[ROLE_CAMERA[role]]])
-            feats = np.stack([encode(self._backbone, jitter.apply(frames)) for jitter in jitters])
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
-            with open(tmp, "wb") as fh:
-                np.save(fh, feats)
-            os.replace(tmp, target)  # a killed run or a racing worker never leaves a torn file
+            self.store(target, meta, frames)
+
+    def store(self, target: Path, meta: EpisodeMeta, frames: np.ndarray) -> None:
+        """Encode every cached copy of an episode's ``frames`` (each under its copy's jitter) and write
+        them to ``target``; the backbone is loaded on first use, so a full cache never loads it."""
+        if self._backbone is None:
+            self._backbone = load_backbone(self.backbone_name).to(memory_format=torch.channels_last)
+        feats = np.stack([encode(self._backbone, jitter.apply(frames)) for jitter in copy_jitters(meta, self.copies)])
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            np.save(fh, feats)
+        os.replace(tmp, target)  # a killed run or a racing worker never leaves a torn file
 
 
 def fill_cache(folder: str | Path, cache: FeatureCache, shard: int = 0, shards: int = 1, progress: bool = True) -> int:

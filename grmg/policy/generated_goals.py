@@ -24,22 +24,18 @@ The policy package does not import the goal generator: anything with ``fingerpri
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-import torch
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
 from grmg.datasets.frames import cache_key
 from grmg.episodes import EpisodeMeta, read_episode
 from grmg.images import resize_square
-from grmg.policy.backbone import load_backbone
-from grmg.policy.config import PolicyConfig
-from grmg.policy.features import FeatureCache, FeatureWindows, copy_jitters, encode, episode_seed
+from grmg.policy.features import FeatureCache, FeatureWindows, episode_seed
 
 STRIDE = 3  # a goal generated from every third frame
 LAG = 6  # a window's goal was generated 0..LAG-1 steps before its anchor
@@ -73,12 +69,11 @@ def goal_index(anchor: int, rng: np.random.RandomState | None = None) -> int:
 class GeneratedGoalCache:
     """``<features>/<backbone>-v<N>/<episode key>.generated-<fingerprint>.<copies>x.npy``, memory-mapped."""
 
-    def __init__(self, features: FeatureCache, config: PolicyConfig, generator: GoalMaker) -> None:
+    def __init__(self, features: FeatureCache, generator: GoalMaker) -> None:
         self.features = features
-        self.size = config.goal_size
+        self.size = features.sizes["goal"]
         self.generator = generator
         self.tag = f"generated-{generator.fingerprint}"
-        self._backbone: torch.nn.Module | None = None
 
     def path(self, meta: EpisodeMeta, length: int) -> Path:
         key = cache_key(meta, length, self.size)
@@ -92,20 +87,11 @@ class GeneratedGoalCache:
         return np.load(target, mmap_mode="r")
 
     def _compute(self, path: Path, meta: EpisodeMeta, length: int, target: Path) -> None:
-        if self._backbone is None:
-            self._backbone = load_backbone(self.features.backbone_name).to(memory_format=torch.channels_last)
         frames = generation_frames(length)
         static = read_episode(path).images["static"][frames]
         progress = [(int(f) + 1) / length for f in frames]
         goals = self.generator.generate(static, meta.instruction, progress, seed=episode_seed(meta))
-        goals = np.stack([resize_square(g, self.size) for g in goals])
-        jitters = copy_jitters(meta, self.features.copies)
-        feats = np.stack([encode(self._backbone, jitter.apply(goals)) for jitter in jitters])
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as fh:
-            np.save(fh, feats)
-        os.replace(tmp, target)  # a killed run never leaves a torn file
+        self.features.store(target, meta, np.stack([resize_square(g, self.size) for g in goals]))
 
 
 class GeneratedGoalWindows(Dataset):

@@ -112,7 +112,7 @@ class PolicyTask(TrainTask):
         if not self.config.generated_goals:
             return windows
         assert self.goal_generator is not None
-        generated = GeneratedGoalCache(cache, self.config, self.goal_generator)
+        generated = GeneratedGoalCache(cache, self.goal_generator)
         return GeneratedGoalWindows(windows, generated, self.config.generated_goals, progress=self.progress)
 
     def collate(self, samples: list[Any]) -> dict[str, Any]:
