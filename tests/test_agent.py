@@ -238,10 +238,10 @@ def test_goal_sources_oracle_copy_and_blank(models: TinyModels, env) -> None:
 
 class ClosingAt:
     """The real policy's chunks, the gripper commanded open before step ``close_at`` and shut from it on, so the
-    test knows where the gripper phases change; records the keypose each call was given."""
+    test knows where the gripper phases change; records the keypose and the command each call was given."""
 
     def __init__(self, policy: Policy, close_at: int) -> None:
-        self.policy, self.close_at, self.given, self.estimates = policy, close_at, [], []
+        self.policy, self.close_at, self.given, self.estimates, self.commands = policy, close_at, [], [], []
 
     @property
     def config(self):
@@ -251,9 +251,10 @@ class ClosingAt:
     def last_keypose(self):
         return self.policy.last_keypose
 
-    def act(self, *args, keypose=None):
-        chunk, progress = self.policy.act(*args, keypose=keypose)
+    def act(self, *args, keypose=None, command=None):
+        chunk, progress = self.policy.act(*args, keypose=keypose, command=command)
         self.given.append(None if keypose is None else keypose.copy())
+        self.commands.append(command)
         self.estimates.append(self.policy.last_keypose.copy())
         chunk[:, 6] = 0.0 if len(self.given) > self.close_at else 1.0
         return chunk, progress
@@ -269,6 +270,7 @@ def test_a_keypose_policy_holds_each_gripper_phases_first_estimate(models: TinyM
     run(env, agent, "lift_red_block", steps=7)
     given, estimates = policy.given, policy.estimates
     assert len(given) == 7
+    assert policy.commands == [None, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]  # the command each step continues
     if not latch:
         assert all(g is None for g in given)
         return

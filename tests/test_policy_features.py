@@ -19,6 +19,7 @@ from grmg.generation import GenerateConfig, generate
 from grmg.images import resize_square
 from grmg.policy import Policy, PolicyModel, get_config
 from grmg.policy.backbone import load_backbone, random_backbone, weights_path
+from grmg.policy.feature_encoder import expected_coordinates
 from grmg.policy.features import (
     FeatureCache,
     FeatureWindows,
@@ -157,7 +158,7 @@ def test_feature_windows_serve_the_window_frames_and_goal_as_features(recordings
 def test_the_agent_encodes_each_new_frame_once(recordings: Path) -> None:
     features = FrameFeatures(LITE, torch.device("cpu"))
     seen = []
-    features.backbone.register_forward_hook(lambda _m, args, _out: seen.append(args[0].shape[0]))
+    features.backbones[LITE.backbone].register_forward_hook(lambda _m, args, _out: seen.append(args[0].shape[0]))
     frames = read_episode(sorted(recordings.glob("*.mcap"))[0]).images["static"]
     history = []
     for t in range(5):
@@ -227,7 +228,7 @@ def test_keypoints_give_the_coordinates_of_the_cell_their_map_peaks_on() -> None
         encoder.kp_logits.weight.zero_()
         encoder.kp_logits.bias.zero_()
         encoder.kp_logits.weight[0, 0] = encoder.kp_logits.weight[1, 1] = 50.0  # keypoint i peaks on feature i
-        coords = encoder.spatial_softmax(x).reshape(2, 2)
+        coords = expected_coordinates(encoder.kp_logits(x)).reshape(2, 2)
     centre = lambda i: (i + 0.5) / m * 2 - 1  # noqa: E731
     expected = torch.tensor([[centre(3), centre(1)], [centre(0), centre(2)]])  # (x, y) = (column, row)
     torch.testing.assert_close(coords, expected, atol=1e-3, rtol=0)

@@ -165,7 +165,8 @@ class GRMGAgent:
         new_phase = s.action is None or s.action[6] != s.phase_gripper
         latching = self.policy.config.keypose_input and self.settings.latch_keypose
         latched = s.keypose if latching and not new_phase else None
-        chunk, progress = self.policy.act(static, wrist, states, s.instruction, goal, keypose=latched)
+        command = None if s.action is None else float(s.action[6])  # the command this step continues
+        chunk, progress = self.policy.act(static, wrist, states, s.instruction, goal, keypose=latched, command=command)
         if latched is None:
             s.keypose = self.policy.last_keypose
         s.chunk, s.progress = chunk, float(progress)

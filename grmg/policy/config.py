@@ -43,6 +43,8 @@ _POSITIVE = (
     "wrist_size",
     "goal_size",
     "feature_copies",
+    "locator_dim",
+    "locator_keypoints",
 )
 BACKBONES = ("", *CUTS)
 ARM_LOSSES = ("smooth_l1", "l1")
@@ -114,6 +116,13 @@ class PolicyConfig(JsonConfig):
     # jittered by keypose_noise, and in closed loop the head's own estimate, which the agent latches
     # at the start of each gripper phase (grmg/agents/grmg_agent.py); needs w_keypose > 0
     keypose_noise: float = 0.01  # m: standard deviation of that jitter per axis, one draw per window
+    # Where the keypose estimate comes from: 0, the keypose head on the trunk's [ACT] token; N, a
+    # locator (grmg/policy/locator.py) that reads only the current static frame at N px through the
+    # stride-8 cut, the instruction and the fingers' opening: never the goal image, whose gripper-at-the-
+    # block shortcut the trunk learns instead of finding the block in the scene. Needs w_keypose > 0.
+    locator_size: int = 0
+    locator_dim: int = 64  # the locator's width per feature cell
+    locator_keypoints: int = 16  # its spatial-softmax keypoints
     # Loss weights (docs/architecture.md, "Policy").
     w_arm: float = 1.0
     w_gripper: float = 0.01
@@ -154,6 +163,12 @@ class PolicyConfig(JsonConfig):
         if self.generated_goals and not self.backbone:
             raise ValueError(
                 "PolicyConfig.generated_goals needs a backbone: the generated goals are cached as its features"
+            )
+        if self.locator_size < 0:
+            raise ValueError(f"PolicyConfig.locator_size must be >= 0, got {self.locator_size}")
+        if self.locator_size and (self.w_keypose <= 0 or not self.backbone):
+            raise ValueError(
+                "PolicyConfig.locator_size needs w_keypose > 0 (its loss) and a backbone (its cached features)"
             )
         if self.keypose_noise < 0:
             raise ValueError(f"PolicyConfig.keypose_noise must be >= 0, got {self.keypose_noise}")

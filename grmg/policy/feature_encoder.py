@@ -29,6 +29,7 @@ from grmg.policy.layers import Resampled, Stack
 from grmg.text import EMBED_DIM as TEXT_DIM
 
 ROLES = ("static", "wrist", "goal")
+LOCATOR_CUT = "efficientnet-lite0-s8"  # the locator's cells: finer maps place blocks better (backbone_probe.md)
 
 
 def cells(size: int, stride: int) -> int:
@@ -37,7 +38,27 @@ def cells(size: int, stride: int) -> int:
 
 
 def role_sizes(config: PolicyConfig) -> dict[str, int]:
+    """The encoder's roles and the pixels each is fed at."""
     return {"static": config.static_size, "wrist": config.wrist_size, "goal": config.goal_size}
+
+
+def feature_roles(config: PolicyConfig) -> dict[str, tuple[str, int]]:
+    """Every role whose features the model reads -> (backbone cut, size): the encoder's roles through
+    the config's backbone, and with a locator its ``locate`` role, the static camera through the
+    stride-8 cut at ``locator_size``, whatever the encoder's backbone."""
+    roles = {role: (config.backbone, size) for role, size in role_sizes(config).items()}
+    if config.locator_size:
+        roles["locate"] = (LOCATOR_CUT, config.locator_size)
+    return roles
+
+
+def expected_coordinates(logits: torch.Tensor) -> torch.Tensor:
+    """(N, m*m, K) per-cell logits of K keypoints on a square grid -> (N, 2K): each keypoint's expected
+    (x, y) under its softmax over the cells, in [-1, 1] (a spatial softmax)."""
+    m = round(logits.shape[1] ** 0.5)
+    axis = (torch.arange(m, device=logits.device, dtype=logits.dtype) + 0.5) / m * 2 - 1
+    grid = torch.stack(torch.meshgrid(axis, axis, indexing="xy"), -1).reshape(m * m, 2)  # (x, y) per cell
+    return torch.einsum("nck,cj->nkj", logits.softmax(1), grid).flatten(1)
 
 
 class FeatureEncoder(Resampled):
@@ -81,13 +102,5 @@ class FeatureEncoder(Resampled):
         x = self.mix(x)
         tokens = self.resample(x, steer)
         if self.keypoints:
-            tokens = tokens + self.kp_proj(self.spatial_softmax(x))[:, None]
+            tokens = tokens + self.kp_proj(expected_coordinates(self.kp_logits(x)))[:, None]
         return tokens.reshape(*lead, -1, self.proj.out_features)
-
-    def spatial_softmax(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, m*m, d) cells -> (N, 2K): each keypoint's expected (x, y) over the grid, in [-1, 1]."""
-        m = round(x.shape[1] ** 0.5)
-        axis = (torch.arange(m, device=x.device, dtype=x.dtype) + 0.5) / m * 2 - 1
-        grid = torch.stack(torch.meshgrid(axis, axis, indexing="xy"), -1).reshape(m * m, 2)  # (x, y) per cell
-        weights = self.kp_logits(x).softmax(1)  # (N, m*m, K), a distribution over cells per keypoint
-        return torch.einsum("nck,cj->nkj", weights, grid).flatten(1)

@@ -39,10 +39,10 @@ from grmg.episodes.folder import list_episodes
 from grmg.images import resize_square
 from grmg.policy.backbone import load_backbone
 from grmg.policy.config import PolicyConfig
-from grmg.policy.feature_encoder import role_sizes
+from grmg.policy.feature_encoder import feature_roles
 
 CACHE_VERSION = 1  # bump when the backbone, the jitter or the file layout changes
-ROLE_CAMERA = {"static": "static", "wrist": "wrist", "goal": "static"}  # the goal is a static frame
+ROLE_CAMERA = {"static": "static", "wrist": "wrist", "goal": "static", "locate": "static"}  # goal, locate: static
 ENCODE_BATCH = 64
 
 
@@ -111,30 +111,35 @@ def encode(backbone: torch.nn.Module, frames: np.ndarray) -> np.ndarray:
 
 
 class FeatureCache:
-    """``<folder>/<episode key>.<role>.<copies>x.npy``: (copies, N, C, m, m) float16, memory-mapped."""
+    """``<folder>/<cut>-v<version>/<episode key>.<camera>.<copies>x.npy``: (copies, N, C, m, m) float16,
+    memory-mapped, one file per camera, size and backbone cut (roles that share all three share it)."""
 
     def __init__(self, folder: str | Path, config: PolicyConfig) -> None:
         self.folder = Path(folder)
-        self.sizes = role_sizes(config)
+        self.roles = feature_roles(config)
+        self.sizes = {role: size for role, (_, size) in self.roles.items()}
         self.copies = config.feature_copies
-        self.backbone_name = config.backbone
-        self.name = f"{config.backbone}-v{CACHE_VERSION}"
-        self._backbone: torch.nn.Module | None = None
+        self.name = self._folder_name(config.backbone)  # the encoder's backbone: the generated goals' folder
+        self._backbones: dict[str, torch.nn.Module] = {}
+
+    @staticmethod
+    def _folder_name(cut: str) -> str:
+        return f"{cut}-v{CACHE_VERSION}"
 
     def _path(self, meta: EpisodeMeta, length: int, role: str) -> Path:
         """The goal is a static frame: at the static camera's size it shares the static file."""
-        camera = ROLE_CAMERA[role]
-        key = cache_key(meta, length, self.sizes[role])
-        return self.folder / self.name / f"{key}.{camera}.{self.copies}x.npy"
+        cut, size = self.roles[role]
+        key = cache_key(meta, length, size)
+        return self.folder / self._folder_name(cut) / f"{key}.{ROLE_CAMERA[role]}.{self.copies}x.npy"
 
     def missing(self, meta: EpisodeMeta, length: int) -> dict[Path, str]:
         """The feature files of an episode that are not on disk yet, each with the role it serves."""
-        targets = {role: self._path(meta, length, role) for role in self.sizes}
+        targets = {role: self._path(meta, length, role) for role in self.roles}
         return {target: role for role, target in targets.items() if not target.exists()}
 
     def load(self, path: Path, meta: EpisodeMeta, length: int) -> dict[str, np.ndarray]:
         """role -> features of the episode at ``path``, computing and writing any that are missing."""
-        targets = {role: self._path(meta, length, role) for role in self.sizes}
+        targets = {role: self._path(meta, length, role) for role in self.roles}
         missing = self.missing(meta, length)
         if missing:
             self._compute(path, meta, {role: target for target, role in missing.items()})
@@ -145,14 +150,17 @@ class FeatureCache:
         images = read_episode(path).images
         for role, target in targets.items():
             frames = np.stack([resize_square(f, self.sizes[role]) for f in images[ROLE_CAMERA[role]]])
-            self.store(target, meta, frames)
+            self.store(target, meta, frames, role)
 
-    def store(self, target: Path, meta: EpisodeMeta, frames: np.ndarray) -> None:
-        """Encode every cached copy of an episode's ``frames`` (each under its copy's jitter) and write
-        them to ``target``; the backbone is loaded on first use, so a full cache never loads it."""
-        if self._backbone is None:
-            self._backbone = load_backbone(self.backbone_name).to(memory_format=torch.channels_last)
-        feats = np.stack([encode(self._backbone, jitter.apply(frames)) for jitter in copy_jitters(meta, self.copies)])
+    def store(self, target: Path, meta: EpisodeMeta, frames: np.ndarray, role: str = "goal") -> None:
+        """Encode every cached copy of an episode's ``frames`` (each under its copy's jitter) through
+        ``role``'s backbone cut and write them to ``target``; each cut is loaded on first use, so a full
+        cache never loads one."""
+        cut = self.roles[role][0]
+        if cut not in self._backbones:
+            self._backbones[cut] = load_backbone(cut).to(memory_format=torch.channels_last)
+        backbone = self._backbones[cut]
+        feats = np.stack([encode(backbone, jitter.apply(frames)) for jitter in copy_jitters(meta, self.copies)])
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
         with open(tmp, "wb") as fh:
@@ -209,6 +217,8 @@ class FeatureWindows(Dataset):
         sample["static"] = np.array(feats["static"][copy, steps])
         sample["wrist"] = np.array(feats["wrist"][copy, steps])
         sample["goal"] = np.array(feats["goal"][copy, sample["goal_frame"]])
+        if "locate" in feats:
+            sample["locate"] = np.array(feats["locate"][copy, steps])
         sample["copy"] = copy
         return sample
 
@@ -217,21 +227,23 @@ class FrameFeatures:
     """The backbone on the agent's frames, each distinct frame encoded once per role."""
 
     def __init__(self, config: PolicyConfig, device: torch.device, capacity: int = 64) -> None:
-        self.sizes = role_sizes(config)
+        self.roles = feature_roles(config)
         self.device = device
         self.capacity = capacity
-        self.backbone = load_backbone(config.backbone).to(device, memory_format=torch.channels_last)
+        cuts = {cut for cut, _ in self.roles.values()}
+        self.backbones = {cut: load_backbone(cut).to(device, memory_format=torch.channels_last) for cut in cuts}
         self._memo: OrderedDict[tuple[str, bytes], torch.Tensor] = OrderedDict()
 
     def __call__(self, role: str, frames: np.ndarray) -> torch.Tensor:
         """(T, H, W, 3) uint8 -> (T, C, m, m) float features on the device."""
-        resized = [resize_square(f, self.sizes[role]) for f in frames]
+        cut, size = self.roles[role]
+        resized = [resize_square(f, size) for f in frames]
         keys = [(role, hashlib.blake2b(f.tobytes(), digest_size=16).digest()) for f in resized]
         new = [i for i, k in enumerate(keys) if k not in self._memo]
         if new:
             x = torch.from_numpy(np.stack([resized[i] for i in new])).permute(0, 3, 1, 2).to(self.device)
             with torch.inference_mode():
-                feats = self.backbone(x.contiguous(memory_format=torch.channels_last)).to(torch.float16)
+                feats = self.backbones[cut](x.contiguous(memory_format=torch.channels_last)).to(torch.float16)
             for i, f in zip(new, feats, strict=True):
                 self._memo[keys[i]] = f.clone()
         for k in keys:

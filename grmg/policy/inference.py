@@ -99,10 +99,13 @@ class Policy:
         instruction: str,
         goal: np.ndarray,
         keypose: np.ndarray | None = None,
+        command: float | None = None,
     ) -> tuple[np.ndarray, float]:
         """static_hist, wrist_hist (T, H, W, 3) uint8 oldest first, states_hist (T, 15) raw states,
         goal (H, W, 3) uint8, 1 <= T <= h; keypose (3,) a world-frame keypose for a ``keypose_input``
-        policy to go to (None: its own estimate of this step). Returns the chunk (k, 7) for the latest
+        policy to go to (None: its own estimate of this step); command the gripper command (1 open, 0
+        closed) the latest step continues, which a locator's estimate depends on (None: open where
+        the fingers are more than half open). Returns the chunk (k, 7) for the latest
         step (env actions, gripper 1 = open / 0 = closed) and the predicted progress of the latest step."""
         cfg = self.config
         states = np.asarray(states_hist, dtype=np.float32)
@@ -119,7 +122,10 @@ class Policy:
             lengths = f"static_hist {len(static)}, wrist_hist {len(wrist)}, states_hist {t}"
             raise ValueError(f"the histories must have one length; got {lengths}")
         goal_frame = _checked("goal", goal, single=True)
+        locate = None
         if self._features is not None:  # the backbone resizes each camera to its own size
+            if cfg.locator_size:
+                locate = self._features("locate", static)[None].to(self.device)
             static, wrist = self._features("static", static)[None], self._features("wrist", wrist)[None]
             goal_in = self._features("goal", goal_frame)
         else:
@@ -134,7 +140,9 @@ class Policy:
             if keypose.shape != (3,) or not np.isfinite(keypose).all():
                 raise ValueError(f"keypose must be 3 finite world coordinates, got {keypose!r}")
             keypose_in = torch.from_numpy(keypose).to(dev).expand(1, t, 3)
-        out = self.model(static.to(dev), wrist.to(dev), states_in, goal_in.to(dev), text, has_text, keypose=keypose_in)
+        commands = None if command is None else torch.full((1, t), float(command), device=dev)
+        out = self.model(static.to(dev), wrist.to(dev), states_in, goal_in.to(dev), text, has_text,
+                         keypose=keypose_in, locate=locate, command=commands)  # fmt: skip
         if out.keypose is not None:
             self.last_keypose = keypose_estimate(out.keypose[0, -1], states_in[0, -1], cfg).cpu().numpy()
         chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)

@@ -111,4 +111,6 @@ def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor], conf
         latent_noise=batch.get("latent_noise"),
         decode_future=True,
         keypose=keypose,
+        locate=batch.get("locate"),
+        command=batch["actions"][..., 0, 6],
     )
