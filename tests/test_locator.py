@@ -173,3 +173,32 @@ def test_a_locator_needs_its_loss_and_a_backbone() -> None:
         get_config("tiny-lite0").with_(locator_size=32)
     with pytest.raises(ValueError, match="locator_size needs"):
         get_config("tiny").with_(locator_size=32, w_keypose=0.1)
+
+
+def test_the_locator_stage_trains_only_a_locator_on_a_trained_policy(recordings: Path, tmp_path: Path) -> None:
+    from grmg.checkpoint import load_checkpoint
+    from grmg.cli import main as cli_main
+
+    base = ["train", "policy", "--data", str(recordings), "--config", "tiny-lite0", "--quiet", "--batch-size", "4"]
+    keypose = ["--set", "w_keypose=0.1", "--set", "keypose_input=true"]
+    assert cli_main([*base, "--out", str(tmp_path / "policy"), "--steps", "2", *keypose]) == 0
+    locator = [*base, *keypose, "--set", "locator_size=32", "--stage", "locator"]
+    init = ["--init", str(tmp_path / "policy")]
+    with pytest.raises(SystemExit, match="--stage locator trains a locator"):
+        cli_main([*base, *keypose, "--stage", "locator", "--out", str(tmp_path / "x"), *init])
+    with pytest.raises(SystemExit, match="on a trained policy"):
+        cli_main([*locator, "--out", str(tmp_path / "x")])
+    assert cli_main([*locator, "--out", str(tmp_path / "loc"), "--steps", "3", *init]) == 0
+    _, before = load_checkpoint(tmp_path / "policy")
+    saved, after = load_checkpoint(tmp_path / "loc")
+    assert saved["model"]["locator_size"] == 32 and saved["train"]["lr"] == 3e-3  # the stage's own settings
+    assert not any(k.startswith("keypose_head.") for k in after)  # the locator replaces the head
+    for name, weight in after.items():
+        if not name.startswith("locator."):
+            assert torch.equal(weight, before[name]), name  # the policy is untouched
+    fresh = PolicyModel(LOCATE).locator.state_dict()
+    assert any(not torch.equal(after[f"locator.{k}"], v) for k, v in fresh.items())  # the locator trained
+    Policy.load(tmp_path / "loc")  # and the agent loads it
+    wider = [*locator[:-4], "--set", "locator_size=32", "--set", "d_model=64", "--stage", "locator"]
+    with pytest.raises(SystemExit, match="do not fit this model config"):
+        cli_main([*wider, "--out", str(tmp_path / "y"), "--steps", "1", *init])

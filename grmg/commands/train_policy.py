@@ -13,6 +13,9 @@ Train the multi-modal goal-conditioned policy on the episodes of a recordings fo
                      loss masked out); pretrain or finetune then start from it with --init
   --stage pretrain   every episode with actions (full and no_text; no_text ones get the null text)
   --stage finetune   only fully-annotated episodes; start it from a pretrained run with --init
+  --stage locator    only fully-annotated episodes, training only a locator (--set locator_size=128)
+                     on the trained policy --init, whose other weights stay frozen (3000 steps at
+                     lr 3e-3 unless --steps / --lr say otherwise)
 
 Each sample is a window of h steps (both cameras, the state, the next k actions) with a goal image
 that is a real frame 1-25 steps after the window. --fraction 0.1 keeps the first 10% of each task's
@@ -44,7 +47,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from grmg.commands.fit import fit_or_exit
     from grmg.datasets import default_cache_dir
     from grmg.policy.config import get_config
-    from grmg.policy.train_task import TRAIN_PRESETS, PolicyTask
+    from grmg.policy.train_task import LOCATOR_TRAIN, TRAIN_PRESETS, PolicyTask
     from grmg.pretrained import resolve
     from grmg.train.flags import config_from_args
 
@@ -53,7 +56,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     try:
         model = get_config(args.config).with_settings(args.set or [])
         model = model.with_(use_text=not args.no_text, use_goal_image=not args.no_goal_image)
-        train = config_from_args(args, TRAIN_PRESETS[args.config])
+        train = config_from_args(args, LOCATOR_TRAIN if args.stage == "locator" else TRAIN_PRESETS[args.config])
         if args.goalgen and not model.generated_goals:
             raise ValueError("--goalgen makes the goals of --set generated_goals=P; without a share it is never used")
         goal_generator = _goal_generator(args.goalgen or "default") if model.generated_goals else None
@@ -88,7 +91,7 @@ def register(models: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--data", required=True, type=Path, metavar="DIR", help="recordings folder")
     p.add_argument("--out", required=True, type=Path, metavar="CKPT", help="run folder for the log and checkpoints")
-    stages = ["video", "pretrain", "finetune"]
+    stages = ["video", "pretrain", "finetune", "locator"]
     p.add_argument(
         "--stage", choices=stages, default="pretrain", help="which data and objectives (above; default pretrain)"
     )

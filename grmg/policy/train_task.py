@@ -9,6 +9,12 @@ from video pretraining):
 - ``pretrain``: every episode with actions, ``full`` and ``no_text``; the empty instruction of a
   ``no_text`` episode reaches the model as its learned null text token;
 - ``finetune``: only the fully-annotated episodes, usually from ``--init`` (a pretrained checkpoint).
+- ``locator``: the fully-annotated episodes again, training only a locator (``locator_size``,
+  ``grmg/policy/locator.py``) on top of the trained policy ``--init``, whose other weights load and
+  stay frozen. Nothing else depends on the locator in training (a ``keypose_input`` policy is given
+  the true keypose), so a finished policy can take one; it gets its own settings
+  (``LOCATOR_TRAIN``): trained inside the policy run at the trunk's pace, its keypoints never
+  started to follow the block.
 
 ``fraction`` keeps the first share of each task's ``full`` episodes (the paper's 10% setting) and
 leaves ``no_text`` ones alone. The goal image of every window is a real frame 1-25 steps after it
@@ -27,7 +33,7 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
-from grmg.checkpoint import init_weights
+from grmg.checkpoint import init_weights, load_model_checkpoint
 from grmg.datasets import PolicyDataConfig, PolicyDataset, Selection
 from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
@@ -42,7 +48,7 @@ from grmg.train.config import TrainConfig
 from grmg.train.distributed import mean_over_ranks
 from grmg.train.task import TrainTask
 
-STAGE_ANNOTATIONS = {"video": ANNOTATIONS, "pretrain": WITH_ACTIONS, "finetune": ("full",)}
+STAGE_ANNOTATIONS = {"video": ANNOTATIONS, "pretrain": WITH_ACTIONS, "finetune": ("full",), "locator": ("full",)}
 
 
 def data_config(config: PolicyConfig, use_actions: bool = True) -> PolicyDataConfig:
@@ -84,6 +90,8 @@ class PolicyTask(TrainTask):
 
     def __post_init__(self) -> None:
         self.selection = stage_selection(self.stage, self.fraction, self.variants)
+        if self.stage == "locator" and (not self.config.locator_size or self.init is None):
+            raise ValueError("--stage locator trains a locator (--set locator_size=N) on a trained policy (--init)")
         if self.config.generated_goals and self.goal_generator is None:
             raise ValueError("generated_goals > 0 needs a goal generator to make them")
 
@@ -92,6 +100,9 @@ class PolicyTask(TrainTask):
 
     def build_model(self) -> nn.Module:
         model = PolicyModel(self.config)
+        if self.stage == "locator":
+            assert self.init is not None
+            return with_frozen_policy(model, self.init)
         return model if self.init is None else init_weights(model, self.init, self.name, KIND)
 
     def dataset(self) -> Dataset:
@@ -127,6 +138,32 @@ class PolicyTask(TrainTask):
         total, terms = policy_loss(out, batch, self.config, count_mean=mean_over_ranks)
         return total, {k: v.detach() for k, v in terms.items()}
 
+
+def with_frozen_policy(model: PolicyModel, path: Path) -> PolicyModel:
+    """The locator stage's model: every weight but the locator's from the policy at ``path`` (its own
+    locator or keypose head, if any, is left out), all frozen, and a fresh locator, the only part
+    that trains. Refused, naming ``--init PATH``, when the policy's weights do not fit the config."""
+    source = f"--init {path}"
+    _, weights = load_model_checkpoint(path, TASK_NAME, KIND, source=source)
+    own = model.state_dict()
+    kept = {k: v for k, v in weights.items() if k in own and not k.startswith("locator.")}
+    missing = [k for k in own if not k.startswith("locator.") and k not in kept]
+    if missing:
+        raise ValueError(f"{source}: its weights do not fit this model config (missing {', '.join(missing[:3])})")
+    try:
+        model.load_state_dict(kept, strict=False)
+    except RuntimeError as e:
+        raise ValueError(f"{source}: its weights do not fit this model config ({e})") from None
+    assert model.locator is not None
+    trainable = {name for name, p in model.locator.named_parameters() if p.requires_grad}  # an ablation's stay off
+    model.requires_grad_(False)
+    for name, p in model.locator.named_parameters():
+        p.requires_grad_(name in trainable)
+    return model
+
+
+# The locator stage's settings, whatever the size: a few thousand steps at a higher rate than the trunk's.
+LOCATOR_TRAIN = TrainConfig(steps=3000, batch_size=64, lr=3e-3, warmup_steps=200, log_every=50, ckpt_every=500)
 
 # The loop's settings per model size: the paper's AdamW at lr 1e-3 with warmup, cosine and clipping
 # at 1.0. `cpu-vit` is about an hour on two shared cores (~19 samples/s, benchmarks/results/policy_speed.notes.md).
