@@ -341,4 +341,4 @@ def test_every_train_flag_says_what_it_does(model: str, capsys) -> None:
     bare = {flag: text for flag, text in helps.items() if not text or text.startswith("(default")}
     assert not bare, bare
     if model == "policy":
-        assert helps["--stage {video,pretrain,finetune}"].endswith("default pretrain)")
+        assert helps["--stage {video,pretrain,finetune,locator}"].endswith("default pretrain)")
