@@ -292,13 +292,24 @@ def load_model_checkpoint(
     return config, weights
 
 
-def init_weights(model: torch.nn.Module, path: str | Path, task: str, what: str) -> torch.nn.Module:
+def init_weights(
+    model: torch.nn.Module, path: str | Path, task: str, what: str, fresh: str | None = None
+) -> torch.nn.Module:
     """``model`` with the weights of checkpoint ``path`` (a ``--init``): refused with a one-line error
-    naming ``--init PATH`` if the checkpoint is another model's or its weights do not fit this config."""
+    naming ``--init PATH`` if the checkpoint is another model's or its weights do not fit this config.
+    ``fresh`` names a submodule prefix (``"locator."``) that keeps its initial weights: the checkpoint's
+    weights under it, and those this model has no place for, are left out, and every other weight of
+    the model must come from the checkpoint."""
     source = f"--init {path}"
     _, weights = load_model_checkpoint(path, task, what, source=source)
+    if fresh is not None:
+        own = model.state_dict()
+        weights = {k: v for k, v in weights.items() if k in own and not k.startswith(fresh)}
+        missing = [k for k in own if not k.startswith(fresh) and k not in weights]
+        if missing:
+            raise ValueError(f"{source}: its weights do not fit this model config (missing {', '.join(missing[:3])})")
     try:
-        model.load_state_dict(weights)
+        model.load_state_dict(weights, strict=fresh is None)
     except RuntimeError as e:
         raise ValueError(f"{source}: its weights do not fit this model config ({e})") from None
     return model

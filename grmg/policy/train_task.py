@@ -33,7 +33,7 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
-from grmg.checkpoint import init_weights, load_model_checkpoint
+from grmg.checkpoint import init_weights
 from grmg.datasets import PolicyDataConfig, PolicyDataset, Selection
 from grmg.datasets.selection import WITH_ACTIONS
 from grmg.episodes.schema import ANNOTATIONS
@@ -143,17 +143,7 @@ def with_frozen_policy(model: PolicyModel, path: Path) -> PolicyModel:
     """The locator stage's model: every weight but the locator's from the policy at ``path`` (its own
     locator or keypose head, if any, is left out), all frozen, and a fresh locator, the only part
     that trains. Refused, naming ``--init PATH``, when the policy's weights do not fit the config."""
-    source = f"--init {path}"
-    _, weights = load_model_checkpoint(path, TASK_NAME, KIND, source=source)
-    own = model.state_dict()
-    kept = {k: v for k, v in weights.items() if k in own and not k.startswith("locator.")}
-    missing = [k for k in own if not k.startswith("locator.") and k not in kept]
-    if missing:
-        raise ValueError(f"{source}: its weights do not fit this model config (missing {', '.join(missing[:3])})")
-    try:
-        model.load_state_dict(kept, strict=False)
-    except RuntimeError as e:
-        raise ValueError(f"{source}: its weights do not fit this model config ({e})") from None
+    init_weights(model, path, TASK_NAME, KIND, fresh="locator.")
     assert model.locator is not None
     trainable = {name for name, p in model.locator.named_parameters() if p.requires_grad}  # an ablation's stay off
     model.requires_grad_(False)
