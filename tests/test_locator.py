@@ -168,6 +168,29 @@ def test_training_and_the_agent_feed_the_locator(recordings: Path, tmp_path: Pat
     assert not np.allclose(policy.last_keypose, seen)
 
 
+def test_a_first_step_is_located_for_the_command_it_issues(recordings: Path, tmp_path: Path) -> None:
+    """A door or drawer task closes the fingers at its first step while they are still open. Told no
+    command, the policy gives the estimate for the command its own first pass issues, not for the
+    fingers' opening (the estimate the agent then latches for the whole task)."""
+    model = PolicyTask(recordings, LOCATE, feature_dir=tmp_path / "f", progress=False).build_model().eval()
+    policy = Policy(model)
+    episode = read_episode(sorted(recordings.glob("*.mcap"))[0])
+    static, wrist, states = episode.images["static"][:1], episode.images["wrist"][:1], episode.states[:1]
+    assert states[0, 7] > 0.5 * LOCATE.gripper_scale  # the fingers start open
+    estimates = {}
+    for bias, name in ((-20.0, "closes"), (20.0, "stays open")):
+        with torch.no_grad():
+            model.action_head.gripper.bias.fill_(bias)
+        chunk, _ = policy.act(static, wrist, states, "open the drawer", static[-1])
+        estimates[name] = policy.last_keypose.copy()
+        assert chunk[0, 6] == (0.0 if name == "closes" else 1.0)
+        for command in (0.0, 1.0):
+            policy.act(static, wrist, states, "open the drawer", static[-1], command=command)
+            estimates[command] = policy.last_keypose.copy()
+        np.testing.assert_allclose(estimates[name], estimates[0.0 if name == "closes" else 1.0], atol=1e-6)
+    assert not np.allclose(estimates[0.0], estimates[1.0])
+
+
 def test_a_locator_needs_its_loss_and_a_backbone() -> None:
     with pytest.raises(ValueError, match="locator_size needs w_keypose"):
         get_config("tiny-lite0").with_(locator_size=32)

@@ -21,7 +21,7 @@ from grmg.images import resize_square
 from grmg.policy.config import PolicyConfig
 from grmg.policy.features import FrameFeatures
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
-from grmg.policy.model import PolicyModel
+from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import keypose_estimate, to_env_actions
 
 TASK_NAME = "policy"  # the checkpoint's "task" field
@@ -104,8 +104,8 @@ class Policy:
         """static_hist, wrist_hist (T, H, W, 3) uint8 oldest first, states_hist (T, 15) raw states,
         goal (H, W, 3) uint8, 1 <= T <= h; keypose (3,) a world-frame keypose for a ``keypose_input``
         policy to go to (None: its own estimate of this step); command the gripper command (1 open, 0
-        closed) the latest step continues, which a locator's estimate depends on (None: open where
-        the fingers are more than half open). Returns the chunk (k, 7) for the latest
+        closed) the latest step continues, which a locator's estimate depends on (None, a task's
+        first step: the command that step issues, found by a first pass). Returns the chunk (k, 7) for the latest
         step (env actions, gripper 1 = open / 0 = closed) and the predicted progress of the latest step."""
         cfg = self.config
         states = np.asarray(states_hist, dtype=np.float32)
@@ -140,9 +140,20 @@ class Policy:
             if keypose.shape != (3,) or not np.isfinite(keypose).all():
                 raise ValueError(f"keypose must be 3 finite world coordinates, got {keypose!r}")
             keypose_in = torch.from_numpy(keypose).to(dev).expand(1, t, 3)
-        commands = None if command is None else torch.full((1, t), float(command), device=dev)
-        out = self.model(static.to(dev), wrist.to(dev), states_in, goal_in.to(dev), text, has_text,
-                         keypose=keypose_in, locate=locate, command=commands)  # fmt: skip
+
+        def forward(command: float | None) -> PolicyOutput:
+            commands = None if command is None else torch.full((1, t), float(command), device=dev)
+            return self.model(static.to(dev), wrist.to(dev), states_in, goal_in.to(dev), text, has_text,
+                              keypose=keypose_in, locate=locate, command=commands)  # fmt: skip
+
+        out = forward(command)
+        if command is None and locate is not None:
+            # The first step of a task continues no command: its phase is the one it issues. In
+            # training the locator is told each step's own command, and a door or drawer task
+            # closes the fingers at its first step, so the fingers' opening would pick the estimate
+            # the locator was never trained to give there (and the agent latches it).
+            # So the step runs again, told the command its first pass issues.
+            out = forward(float(out.gripper_logit[0, -1, 0] > 0))
         if out.keypose is not None:
             self.last_keypose = keypose_estimate(out.keypose[0, -1], states_in[0, -1], cfg).cpu().numpy()
         chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)
