@@ -10,6 +10,8 @@ each variant next to the scripted expert (ceiling) and the random agent (floor) 
 MODEL_CARD.md and eval.json record the training commands (from the runs' saved configs), the data
 command, every evaluation setting, the scores and the wall times. Paths are recorded without a
 machine's layout: inside the checkout relative to it, the runs and the data folder by their names.
+A policy trained in two stages (`grmg train policy --stage locator --init TRUNK`) names the first
+run with --trunk, so the card gives both runs' settings.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from grmg.checkpoint import export_checkpoint, load_checkpoint, resolve_checkpoi
 from grmg.pretrained import ROOT
 
 GOAL_SAMPLES = 96
+KINDS = {"goalgen": "goalgen", "trunk": "policy, first stage", "policy": "policy"}
 
 
 def grmg(*args: str) -> tuple[dict, float]:
@@ -99,20 +102,23 @@ def markdown(card: dict) -> str:
         "# Model card: the shipped `default` GR-MG checkpoints",
         "",
         "`grmg rollout`, `grmg eval --agent grmg` and the workbench's Run policy panel use these when no",
-        "checkpoint is given (`--policy default`). They are the `cpu` configurations, trained on this machine",
-        "(2 CPU cores, one torch thread each) on scripted-expert demonstrations of variants A, B and C;",
-        "variant D is never seen in training. Weights are float16 safetensors (no pickle), EMA weights.",
+        "checkpoint is given (`--policy default`). They are `cpu` configurations (the training lines give",
+        "every change), trained on this machine (2 CPU cores, one torch thread each) on scripted-expert",
+        "demonstrations of variants A, B and C; variant D is never seen in training. Weights are float16",
+        "safetensors (no pickle), EMA weights.",
         "",
         "## Training",
         "",
         f"- Data: `{card['data_command']}`",
     ]
-    for kind in ("goalgen", "policy"):
+    for kind in ("goalgen", "trunk", "policy"):  # trunk: the policy a --stage run started from, if any
+        if kind not in card["training"]:
+            continue
         t = card["training"][kind]
         tc = t["train"]
         lines.append(
-            f"- {kind}: `{card['commands'][kind]}` — {t['step']} steps x batch {tc['batch_size']}, lr {tc['lr']}, "
-            f"EMA {tc['ema_decay']}, seed {tc.get('seed', 0)}"
+            f"- {KINDS[kind]}: `{card['commands'][kind]}` — {t['step']} steps x batch {tc['batch_size']}, "
+            f"lr {tc['lr']}, EMA {tc['ema_decay']}, seed {tc.get('seed', 0)}"
         )
     lines += [
         "",
@@ -158,6 +164,8 @@ def main() -> int:
     ap.add_argument("--data-command", default="", help="how --data was generated, for the card")
     ap.add_argument("--policy-command", default="", help="the policy's training command, for the card")
     ap.add_argument("--goalgen-command", default="", help="the goal generator's training command, for the card")
+    ap.add_argument("--trunk", help="the policy run that --policy's stage started from (--init), for the card")
+    ap.add_argument("--trunk-command", default="", help="its training command, for the card")
     ap.add_argument("--chains", type=int, default=20, help="chains per variant and agent (default 20; 0: none)")
     ap.add_argument("--study", help="an agent_tasks.json of benchmarks/studies/agent_tasks.py to include (its .md too)")
     ap.add_argument("--variants", default="D,A", help="variants to run chains on (default D,A)")
@@ -176,8 +184,8 @@ def main() -> int:
         card = json.loads((out / "eval.json").read_text())
         card["reading"] = args.reading or card["reading"]
         card["data_command"] = args.data_command or card["data_command"]
-        for kind in ("policy", "goalgen"):
-            card["commands"][kind] = getattr(args, f"{kind}_command") or card["commands"][kind]
+        for kind in ("policy", "goalgen", "trunk"):
+            card["commands"][kind] = getattr(args, f"{kind}_command") or card["commands"].get(kind, "")
         if args.study:
             card = portable(with_study(card, args.study), out)
         (out / "eval.json").write_text(json.dumps(card, indent=1))
@@ -186,7 +194,8 @@ def main() -> int:
     if not (args.policy and args.data):
         ap.error("--policy and --data are required (unless --card-only)")
     kept = json.loads((out / "eval.json").read_text()) if not args.goalgen else {}
-    folders = tuple(f for f in (args.policy, args.goalgen, args.data, out) if f)  # where recorded paths may point
+    # where recorded paths may point
+    folders = tuple(f for f in (args.policy, args.trunk, args.goalgen, args.data, out) if f)
     for kind in ("policy", "goalgen"):
         run = getattr(args, kind)
         if run:
@@ -194,6 +203,8 @@ def main() -> int:
             source = portable(str(resolve_checkpoint(run)), *folders)
             export_checkpoint(run, out / kind, command=getattr(args, f"{kind}_command"), **{"from": source})
     training = {"policy": training_command(args.policy, "policy")}
+    if args.trunk:
+        training["trunk"] = training_command(args.trunk, "policy")
     training["goalgen"] = training_command(args.goalgen, "goalgen") if args.goalgen else kept["training"]["goalgen"]
     goalgen_command = args.goalgen_command or kept.get("commands", {}).get("goalgen", "")
     goal, goal_wall = grmg(
@@ -225,7 +236,7 @@ def main() -> int:
             print(f"{name} on {variant}: {report['success_rates']} ({wall:.0f} s)", flush=True)
     card = {
         "data_command": args.data_command,
-        "commands": {"policy": args.policy_command, "goalgen": goalgen_command},
+        "commands": {"policy": args.policy_command, "goalgen": goalgen_command, "trunk": args.trunk_command},
         "training": training,
         "goal_images": goal,
         "chains": chains,
