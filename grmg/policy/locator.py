@@ -21,8 +21,12 @@ output is in the keypose head's units, so the keypose loss, the ``keypose_input`
 latching are the same whichever estimates it. It trains only on the keypose term (its inputs are
 frozen features and raw state), so it cannot change what the rest of the policy learns.
 
-Experimental and off by default (``locator_size=0``): no shipped configuration uses it, and no
-committed result says yet how well it finds the block.
+Inside the policy's own run, at the trunk's learning rate and steps, its keypoints never start to
+follow the block (the estimate's slope on the truth stays near 0.1), so it trains in a stage of its
+own on the finished policy, the rest frozen (``grmg train policy --stage locator``: 3000 steps at lr
+3e-3). At a task's first step no command has been issued yet; ``Policy.act`` then locates for the
+command its own first pass issues, as training does with each step's own command. Off by default
+(``locator_size=0``); the shipped policy has one (its model card gives the training commands).
 """
 
 from __future__ import annotations
