@@ -14,7 +14,7 @@ from grmg.generation import GenerateConfig, generate
 from grmg.images import resize_square
 from grmg.policy import Policy, PolicyModel, get_config
 from grmg.policy.backbone import load_backbone
-from grmg.policy.features import FeatureCache, FeatureWindows, encode
+from grmg.policy.features import FeatureCache, FeatureWindows, copy_jitters, encode
 from grmg.policy.losses import policy_loss, training_forward
 from grmg.policy.state import keypose_estimate
 from grmg.policy.train_task import PolicyTask, data_config
@@ -146,6 +146,8 @@ def test_the_cache_serves_the_static_camera_through_the_stride8_cut(recordings: 
     e, s = (int(v) for v in windows.index[len(ds) - 1])
     steps = np.minimum(s + np.arange(LOCATE.history), windows.episodes[e].length - 1)
     np.testing.assert_array_equal(sample["locate"], ds.features[e]["locate"][sample["copy"], steps])
+    jitter = copy_jitters(windows.episodes[e].meta, LOCATE.feature_copies)[sample["copy"]]
+    np.testing.assert_array_equal(sample["locate_shift"], jitter.shift(LOCATE.locator_size))  # the copy's own
     assert "locate" not in FeatureWindows(windows, FeatureCache(tmp_path / "f2", get_config("tiny-lite0")))[0]
 
 

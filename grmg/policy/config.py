@@ -48,6 +48,7 @@ _POSITIVE = (
 )
 BACKBONES = ("", *CUTS)
 ARM_LOSSES = ("smooth_l1", "l1")
+LOCATOR_HEADS = ("keypoints", "cells")
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,10 @@ class PolicyConfig(JsonConfig):
     locator_size: int = 0
     locator_dim: int = 64  # the locator's width per feature cell
     locator_keypoints: int = 16  # its spatial-softmax keypoints
+    # "keypoints": spatial-softmax keypoints and an MLP, one estimate per phase; "cells": a mixture over
+    # the cells, each with its own keypose on the camera ray through it, which picks one of several
+    # candidate blocks where the other averages them (grmg/policy/locator.py)
+    locator_head: str = "keypoints"
     # Loss weights (docs/architecture.md, "Policy").
     w_arm: float = 1.0
     w_gripper: float = 0.01
@@ -166,6 +171,8 @@ class PolicyConfig(JsonConfig):
             )
         if self.locator_size < 0:
             raise ValueError(f"PolicyConfig.locator_size must be >= 0, got {self.locator_size}")
+        if self.locator_head not in LOCATOR_HEADS:
+            raise ValueError(f"PolicyConfig.locator_head must be one of {LOCATOR_HEADS}, got {self.locator_head!r}")
         if self.locator_size and (self.w_keypose <= 0 or not self.backbone):
             raise ValueError(
                 "PolicyConfig.locator_size needs w_keypose > 0 (its loss) and a backbone (its cached features)"

@@ -55,10 +55,14 @@ def feature_roles(config: PolicyConfig) -> dict[str, tuple[str, int]]:
 def expected_coordinates(logits: torch.Tensor) -> torch.Tensor:
     """(N, m*m, K) per-cell logits of K keypoints on a square grid -> (N, 2K): each keypoint's expected
     (x, y) under its softmax over the cells, in [-1, 1] (a spatial softmax)."""
-    m = round(logits.shape[1] ** 0.5)
-    axis = (torch.arange(m, device=logits.device, dtype=logits.dtype) + 0.5) / m * 2 - 1
-    grid = torch.stack(torch.meshgrid(axis, axis, indexing="xy"), -1).reshape(m * m, 2)  # (x, y) per cell
+    grid = cell_grid(round(logits.shape[1] ** 0.5), logits)
     return torch.einsum("nck,cj->nkj", logits.softmax(1), grid).flatten(1)
+
+
+def cell_grid(m: int, like: torch.Tensor) -> torch.Tensor:
+    """(m*m, 2) the centres of an m x m grid's cells in row-major order, as (x right, y down) in [-1, 1]."""
+    axis = (torch.arange(m, device=like.device, dtype=like.dtype) + 0.5) / m * 2 - 1
+    return torch.stack(torch.meshgrid(axis, axis, indexing="xy"), -1).reshape(m * m, 2)
 
 
 class FeatureEncoder(Resampled):

@@ -69,10 +69,20 @@ class Jitter:
             float(rng.uniform(-0.04, 0.04)),
         )
 
+    def pixels(self, size: int) -> tuple[int, int]:
+        """(dy, dx): the shift in pixels at ``size`` (the draw's are at 128 px)."""
+        return round(self.dy * size / 128), round(self.dx * size / 128)
+
+    def shift(self, size: int) -> np.ndarray:
+        """(2,) float32: where a frame of ``size`` px shifted by this jitter looks, as (x, y) in
+        ``cell_grid`` units: the shifted frame's point p shows the original's p + shift."""
+        dy, dx = self.pixels(size)
+        return np.array([2 * dx / size, 2 * dy / size], np.float32)
+
     def apply(self, frames: np.ndarray) -> np.ndarray:
         """(N, S, S, 3) uint8 -> the same frames shifted (edges replicated) and recoloured."""
         s = frames.shape[1]
-        dy, dx = round(self.dy * s / 128), round(self.dx * s / 128)
+        dy, dx = self.pixels(s)
         pad = max(abs(dy), abs(dx))
         if pad:
             padded = np.pad(frames, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
@@ -203,6 +213,9 @@ class FeatureWindows(Dataset):
         self.copies = cache.copies
         episodes = tqdm(windows.episodes, desc="backbone features", unit="ep", disable=not progress)
         self.features = [cache.load(ep.path, ep.meta, ep.length) for ep in episodes]
+        size = cache.sizes.get("locate")  # a locator's rays follow each copy's shift
+        shifts = lambda meta: np.stack([j.shift(size) for j in copy_jitters(meta, self.copies)])  # noqa: E731
+        self.shifts = [shifts(ep.meta) for ep in windows.episodes] if size else []
 
     def __len__(self) -> int:
         return len(self.windows)
@@ -219,6 +232,7 @@ class FeatureWindows(Dataset):
         sample["goal"] = np.array(feats["goal"][copy, sample["goal_frame"]])
         if "locate" in feats:
             sample["locate"] = np.array(feats["locate"][copy, steps])
+            sample["locate_shift"] = self.shifts[e][copy]
         sample["copy"] = copy
         return sample
 

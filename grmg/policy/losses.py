@@ -1,6 +1,7 @@
 """The policy's training loss (docs/architecture.md, "Policy"): SmoothL1 or L1(arm) + 0.01 BCE(gripper) + 1.0 KL
 + 0.1 future(static) + 0.1 future(wrist) + 1.0 progress, weights from the config, and w_keypose
-SmoothL1(next keypose) for a config with a keypose head.
+SmoothL1(next keypose) for a config with a keypose head, or for a ``cells`` locator the negative
+log-likelihood of the next keypose under its mixture (sigma ``keypose_scale``).
 
 Every term is a mean over the entries its mask keeps (the dataset's ``action_mask`` for the chunk and,
 through its first entry, the KL; ``future_static_mask`` and ``future_wrist_mask`` for each camera's
@@ -25,6 +26,7 @@ import torch.nn.functional as F
 from grmg.policy.config import PolicyConfig
 from grmg.policy.cvae import kl_to_standard_normal
 from grmg.policy.heads import normalised_patches
+from grmg.policy.locator import Located
 from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import keypose_target, normalise_arm
 from grmg.sim.cameras import CAMERAS
@@ -36,6 +38,14 @@ def masked_mean(values: torch.Tensor, mask: torch.Tensor, count: torch.Tensor | 
     mask = mask.to(values.dtype).expand_as(values)
     count = mask.sum() if count is None else count
     return (values * mask).sum() / torch.where(count > 0, count, torch.ones_like(count))
+
+
+def mixture_nll(located: Located, target: torch.Tensor) -> torch.Tensor:
+    """(B, T) the negative log-likelihood (up to a constant) of the (B, T, 3) keypose targets under a
+    ``cells`` locator's mixture: a unit Gaussian per cell in the keypose head's units."""
+    assert located.log_weights is not None and located.means is not None
+    fit = -0.5 * (located.means - target[:, :, None]).square().sum(-1)
+    return -torch.logsumexp(located.log_weights + fit, -1)
 
 
 def masked_terms(
@@ -57,7 +67,10 @@ def masked_terms(
     }
     if out.keypose is not None:
         target = keypose_target(batch["keypose"], batch["states"], config)
-        keypose = F.smooth_l1_loss(out.keypose, target, reduction="none").mean(-1)
+        if out.located is not None and out.located.means is not None:
+            keypose = mixture_nll(out.located, target)
+        else:
+            keypose = F.smooth_l1_loss(out.keypose, target, reduction="none").mean(-1)
         masked["keypose"] = (keypose, action_mask[..., 0])
     for cam in CAMERAS:
         target = normalised_patches(batch[f"future_{cam}"], config.dec_patch)
@@ -113,4 +126,5 @@ def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor], conf
         keypose=keypose,
         locate=batch.get("locate"),
         command=batch["actions"][..., 0, 6],
+        locate_shift=batch.get("locate_shift"),
     )

@@ -25,7 +25,7 @@ from grmg.policy.feature_encoder import FeatureEncoder
 from grmg.policy.heads import FutureDecoder, KeyposeHead, ProgressHead
 from grmg.policy.image_encoder import ImageEncoder, random_shift
 from grmg.policy.layers import Stack
-from grmg.policy.locator import Locator
+from grmg.policy.locator import Located, make_locator
 from grmg.policy.mask import TokenLayout
 from grmg.policy.state import keypose_estimate, keypose_offset, normalise_arm, state_dim, state_features
 from grmg.text import EMBED_DIM
@@ -40,6 +40,7 @@ class PolicyOutput:
     logvar: torch.Tensor | None
     future: dict[str, torch.Tensor] | None  # camera -> (B, T, P, patch*patch*3), when asked
     keypose: torch.Tensor | None = None  # (B, T, 3) scaled offset to the next keypose, with a keypose head
+    located: Located | None = None  # a locator's output, whose estimate ``keypose`` is
 
 
 class PolicyModel(nn.Module):
@@ -63,7 +64,7 @@ class PolicyModel(nn.Module):
         self.future_head = FutureDecoder(config)
         # Only configs that train it have the head, so earlier checkpoints keep their state dict.
         self.keypose_head = KeyposeHead(d) if config.w_keypose > 0 and not config.locator_size else None
-        self.locator = Locator(config) if config.locator_size else None
+        self.locator = make_locator(config) if config.locator_size else None
         self.keypose_in = nn.Linear(3, d) if config.keypose_input else None
         self._masks: dict[tuple[int, str], torch.Tensor] = {}
         # An ablated input's parameters stay in the state dict (a full checkpoint initialises an
@@ -100,6 +101,7 @@ class PolicyModel(nn.Module):
         keypose: torch.Tensor | None = None,
         locate: torch.Tensor | None = None,
         command: torch.Tensor | None = None,
+        locate_shift: torch.Tensor | None = None,
     ) -> PolicyOutput:
         """static, wrist (B, T, 3, S, S) uint8; states (B, T, 15) raw; goal (B, 3, S, S) uint8 (with a
         backbone: their features (B, T, C, m, m) and (B, C, m, m) instead, ``grmg.policy.features``);
@@ -108,7 +110,8 @@ class PolicyModel(nn.Module):
         optionally the cVAE's standard-normal draws; keypose (B, T, 3) the world-frame keypose the action
         head is conditioned on (``keypose_input`` configs; None: the model's own estimate); locate
         (B, T, C, m, m) the static camera's ``locate`` features, which a config with a locator needs, and
-        command (B, T) optionally its steps' gripper commands (``grmg.policy.locator``)."""
+        command (B, T) optionally its steps' gripper commands and locate_shift (B, 2) how far a training
+        copy's frames were shifted (``grmg.policy.locator``)."""
         cfg, (b, t) = self.config, static.shape[:2]
         if t > cfg.history:
             raise ValueError(f"history of {t} steps is longer than the model's h={cfg.history}")
@@ -124,12 +127,12 @@ class PolicyModel(nn.Module):
         if cfg.use_goal_image:
             x = torch.cat([goal_tok + self.goal_emb, x], 1)
         h = self.trunk(x, self.mask(t, x.device))[:, self.layout.goal_tokens :].unflatten(1, (t, -1))
-        estimate = None
+        located = None
         if self.locator is not None:
             if locate is None:
                 raise ValueError("a policy with a locator needs the static camera's locate features")
-            estimate = self.locator(locate, text, has_text, states, command)
-        return self._heads(h, states, actions, action_mask, latent_noise, decode_future, keypose, estimate)
+            located = self.locator(locate, text, has_text, states, command, locate_shift)
+        return self._heads(h, states, actions, action_mask, latent_noise, decode_future, keypose, located)
 
     def _image_tokens(self, static, wrist, goal, text, has_text):
         """(B, T, R, d) static and wrist tokens and (B, R, d) goal tokens."""
@@ -145,11 +148,12 @@ class PolicyModel(nn.Module):
         return tokens[:, :t], self.images(wrist, "wrist"), tokens[:, t]
 
     def _heads(
-        self, h, states, actions, action_mask, latent_noise, decode_future: bool, keypose, estimate
+        self, h, states, actions, action_mask, latent_noise, decode_future: bool, keypose, located
     ) -> PolicyOutput:
-        """The read-outs; ``estimate`` is the locator's keypose estimate, or None for the keypose head's."""
+        """The read-outs; ``located`` is the locator's output, or None for the keypose head's estimate."""
         b, t = h.shape[:2]
         act_token = h[:, :, self.layout.index("act").start]
+        estimate = None if located is None else located.estimate
         if self.keypose_head is not None:
             estimate = self.keypose_head(act_token)
         if self.keypose_in is not None:
@@ -178,4 +182,5 @@ class PolicyModel(nn.Module):
             logvar=unflat(logvar),
             future=future,
             keypose=estimate,
+            located=located,
         )

@@ -59,13 +59,19 @@ class RenderSettings:
     fast: bool = True
 
 
-def _look_at_xyaxes(pos: np.ndarray, target: np.ndarray) -> str:
-    forward = target - pos
-    forward /= np.linalg.norm(forward)
+STATIC_CAMERA_POS = (1.05, 0.0, 0.8)  # m, world frame: in front of the table, looking down at its middle
+STATIC_CAMERA_TARGET = (0.45, 0.0, 0.0)
+STATIC_CAMERA_FOVY = 52.0  # degrees; the image is square
+
+
+def static_camera_axes() -> np.ndarray:
+    """(3, 3) the static camera's right, up and forward unit vectors in the world frame: with its
+    position and field of view, the ray through any pixel (``grmg.policy.locator`` casts them)."""
+    pos, target = np.array(STATIC_CAMERA_POS), np.array(STATIC_CAMERA_TARGET)
+    forward = (target - pos) / np.linalg.norm(target - pos)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    return " ".join(f"{v:.5f}" for v in (*right, *up))
+    return np.stack([right, np.cross(right, forward), forward])
 
 
 def _fmt(*values: float) -> str:
@@ -208,8 +214,7 @@ def scene_xml(variant: Variant, render: RenderSettings = RenderSettings(), embod
         if render.fast
         else '<global offwidth="640" offheight="480"/><quality shadowsize="4096"/>'
     )
-    cam_pos = np.array([1.05, 0.0, 0.8])
-    cam_xy = _look_at_xyaxes(cam_pos, np.array([0.45, 0.0, 0.0]))
+    cam_xy = " ".join(f"{v:.5f}" for v in static_camera_axes()[:2].ravel())
     return f"""
 <mujoco model="grmg_tabletop_{variant.name}">
   <compiler angle="radian" autolimits="true"/>
@@ -231,7 +236,7 @@ def scene_xml(variant: Variant, render: RenderSettings = RenderSettings(), embod
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.2 0.2 0.22 1" contype="0" conaffinity="0"/>
     <geom name="table" type="box" pos="0.35 0 -0.025" size="0.6 0.62 0.025" material="table"
       contype="1" conaffinity="3"/>
-    <camera name="static" pos="{_fmt(*cam_pos)}" xyaxes="{cam_xy}" fovy="52"/>
+    <camera name="static" pos="{_fmt(*STATIC_CAMERA_POS)}" xyaxes="{cam_xy}" fovy="{STATIC_CAMERA_FOVY:g}"/>
     {robot.body_xml()}
     {_cabinet_xml(variant)}
     {_door_xml(variant)}
