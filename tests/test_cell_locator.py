@@ -10,7 +10,7 @@ import torch
 from grmg.policy import PolicyModel, get_config
 from grmg.policy.feature_encoder import cell_grid
 from grmg.policy.features import Jitter
-from grmg.policy.locator import CellLocator, Locator
+from grmg.policy.locator import CellLocator, Locator, cast_rays
 from grmg.policy.losses import mixture_nll
 from grmg.policy.state import keypose_estimate, keypose_target
 from grmg.sim.env import EnvConfig, TabletopEnv
@@ -27,7 +27,6 @@ def test_a_cell_ray_meets_the_block_its_pixels_show() -> None:
     env = TabletopEnv(EnvConfig(variant="A", render=True, image_size=128))
     env.reset(3)
     image = env.observe().images["static"].astype(int)
-    locator = CellLocator(CELLS)
     for colour, channel in (("red", 0), ("green", 1), ("blue", 2)):
         others = [c for c in range(3) if c != channel]
         mask = (image[..., channel] > 180) & (image[..., others] < 120).all(-1)
@@ -35,7 +34,7 @@ def test_a_cell_ray_meets_the_block_its_pixels_show() -> None:
         blobs = [centres[i] for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= 8]  # the block, a button
         # seen from above, a block is mostly its top face
         uv = torch.tensor(np.array(blobs) + 0.5, dtype=torch.float64) / 64 - 1
-        world = locator._cast(uv, torch.full((len(blobs),), 2 * BLOCK_HALF, dtype=torch.float64)).numpy()
+        world = cast_rays(uv, torch.full((len(blobs),), 2 * BLOCK_HALF, dtype=torch.float64)).numpy()
         truth = env.world_state().blocks[colour].pos
         errors = np.linalg.norm(world[:, :2] - truth[:2], axis=1)
         assert errors.min() < 0.006, (colour, world, truth)
@@ -67,7 +66,7 @@ def _inputs(n: int, seed: int) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
     states[..., 3] = 1.0
     states[..., 7] = 0.08
     uv = cell_grid(M, states)[cells]  # (n, 2, 2)
-    candidates = CellLocator(CELLS)._cast(uv, torch.full((n, 2), 0.05))
+    candidates = cast_rays(uv, torch.full((n, 2), 0.05))
     x = {
         "features": feats.unflatten(-1, (M, M)),
         "text": torch.zeros(n, 384),

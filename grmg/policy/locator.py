@@ -54,6 +54,8 @@ from grmg.text import EMBED_DIM as TEXT_DIM
 
 SHARPNESS = 10.0  # the keypoint logits' initial scale
 CELL_HEIGHT = (0.05, 0.1)  # m: a cell's keypose height starts at the first and moves by the second per unit
+CAMERA_AXES = static_camera_axes()  # the static camera's right, up, forward: what CellLocator casts rays from
+CAMERA_TAN = math.tan(math.radians(STATIC_CAMERA_FOVY) / 2)
 
 
 @dataclass
@@ -165,9 +167,6 @@ class CellLocator(_Locator):
         self.head = nn.Sequential(nn.GELU(), nn.Linear(d, d), nn.GELU(), nn.Linear(d, 8))  # per phase: logit, du, dv, z
         nn.init.zeros_(self.head[-1].weight)  # every cell starts at its centre, at the first CELL_HEIGHT
         nn.init.zeros_(self.head[-1].bias)
-        self.register_buffer("camera_axes", torch.tensor(static_camera_axes(), dtype=torch.float32), persistent=False)
-        self.register_buffer("camera_pos", torch.tensor(STATIC_CAMERA_POS, dtype=torch.float32), persistent=False)
-        self.tan = math.tan(math.radians(STATIC_CAMERA_FOVY) / 2)
 
     def _read(self, x, cond, states, open_, shift) -> Located:
         (b, t), m = states.shape[:2], round(x.shape[1] ** 0.5)
@@ -178,20 +177,21 @@ class CellLocator(_Locator):
         if shift is not None:
             uv = uv + shift.to(uv.dtype).repeat_interleave(t, 0)[:, None, None]
         height = CELL_HEIGHT[0] + CELL_HEIGHT[1] * out[..., 3]
-        world = self._cast(uv, height).unflatten(0, (b, t))  # (B, T, m*m, 2, 3)
+        world = cast_rays(uv, height).unflatten(0, (b, t))  # (B, T, m*m, 2, 3)
         phase = lambda v: torch.where(open_[..., None, None], v[..., 0, :], v[..., 1, :])  # noqa: E731
         means = keypose_target(phase(world), states[:, :, None], self.config)  # (B, T, m*m, 3)
         log_weights = phase(out[..., :1].unflatten(0, (b, t))).squeeze(-1).log_softmax(-1)
         best = log_weights.argmax(-1)[..., None, None].expand(-1, -1, 1, 3)
         return Located(means.gather(2, best).squeeze(2), log_weights, means)
 
-    def _cast(self, uv: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
-        """(..., 2) image points (x right, y down, in [-1, 1]), (...) heights -> (..., 3) the world
-        points at those heights on the static camera's rays through them."""
-        right, up, forward = self.camera_axes.to(uv.dtype)
-        ray = forward + self.tan * (uv[..., :1] * right - uv[..., 1:] * up)
-        pos = self.camera_pos.to(uv.dtype)
-        return pos + ray * ((height - pos[2]) / ray[..., 2])[..., None]
+
+def cast_rays(uv: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
+    """(..., 2) static-camera image points (x right, y down, in [-1, 1]), (...) heights -> (..., 3)
+    the world points at those heights on the camera's rays through them."""
+    right, up, forward = torch.as_tensor(CAMERA_AXES, dtype=uv.dtype, device=uv.device)
+    pos = torch.as_tensor(STATIC_CAMERA_POS, dtype=uv.dtype, device=uv.device)
+    ray = forward + CAMERA_TAN * (uv[..., :1] * right - uv[..., 1:] * up)
+    return pos + ray * ((height - pos[2]) / ray[..., 2])[..., None]
 
 
 def make_locator(config: PolicyConfig) -> _Locator:
