@@ -170,6 +170,38 @@ def test_training_and_the_agent_feed_the_locator(recordings: Path, tmp_path: Pat
     assert not np.allclose(policy.last_keypose, seen)
 
 
+def test_a_given_keypose_leaves_the_locator_unrun(recordings: Path, tmp_path: Path) -> None:
+    """On an agent's latched steps the keypose is given, so the locator's estimate would go unused:
+    the model then needs no locate features and its actions are those it gives with them, and
+    `Policy.act` neither computes them nor runs the locator. Without either, the model refuses."""
+    task = PolicyTask(recordings, LOCATE, feature_dir=tmp_path / "f", progress=False)
+    ds = task.dataset()
+    batch = task.collate([ds[0], ds[1]])
+    model = task.build_model().eval()
+    inputs = [batch[k] for k in ("static", "wrist", "states", "goal", "text", "has_text")]
+    noise = torch.zeros(2, batch["states"].shape[1], LOCATE.latent)
+    with torch.no_grad():
+        kept, skipped = (
+            model(*inputs, latent_noise=noise, keypose=batch["keypose"], locate=locate)
+            for locate in (batch["locate"], None)
+        )
+    assert kept.located is not None and skipped.located is None
+    torch.testing.assert_close(skipped.arm, kept.arm)
+    torch.testing.assert_close(skipped.gripper_logit, kept.gripper_logit)
+    with pytest.raises(ValueError, match="locate features or a keypose"):
+        model(*inputs)
+
+    calls: list[int] = []
+    model.locator.register_forward_hook(lambda *_: calls.append(1))
+    policy = Policy(model)
+    episode = read_episode(sorted(recordings.glob("*.mcap"))[0])
+    static, wrist, states = episode.images["static"][:2], episode.images["wrist"][:2], episode.states[:2]
+    policy.act(static, wrist, states, "lift the red block", static[-1])
+    assert len(calls) == 2 and policy.last_keypose is not None  # a first step: two passes
+    policy.act(static, wrist, states, "lift the red block", static[-1], keypose=policy.last_keypose, command=1.0)
+    assert len(calls) == 2 and policy.last_keypose is None
+
+
 def test_a_first_step_is_located_for_the_command_it_issues(recordings: Path, tmp_path: Path) -> None:
     """A door or drawer task closes the fingers at its first step while they are still open. Told no
     command, the policy gives the estimate for the command its own first pass issues, not for the

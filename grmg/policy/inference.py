@@ -54,7 +54,8 @@ class Policy:
         self._text: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         self._features = FrameFeatures(self.config, self.device) if self.config.backbone else None
         # The keypose head's world-frame estimate at the latest step of the last ``act`` (None without a
-        # head): what an agent latches to condition a ``keypose_input`` policy's later steps on.
+        # head, or when a keypose given to a locator policy left its locator unrun): what an agent
+        # latches to condition a ``keypose_input`` policy's later steps on.
         self.last_keypose: np.ndarray | None = None
 
     @classmethod
@@ -124,7 +125,7 @@ class Policy:
         goal_frame = _checked("goal", goal, single=True)
         locate = None
         if self._features is not None:  # the backbone resizes each camera to its own size
-            if cfg.locator_size:
+            if cfg.locator_size and keypose is None:  # a keypose to go to leaves the locator's estimate unused
                 locate = self._features("locate", static)[None].to(self.device)
             static, wrist = self._features("static", static)[None], self._features("wrist", wrist)[None]
             goal_in = self._features("goal", goal_frame)
@@ -154,6 +155,7 @@ class Policy:
             # the locator was never trained to give there (and the agent latches it).
             # So the step runs again, told the command its first pass issues.
             out = forward(float(out.gripper_logit[0, -1, 0] > 0))
+        self.last_keypose = None
         if out.keypose is not None:
             self.last_keypose = keypose_estimate(out.keypose[0, -1], states_in[0, -1], cfg).cpu().numpy()
         chunk = to_env_actions(out.arm[0, -1], out.gripper_logit[0, -1], cfg)

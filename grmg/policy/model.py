@@ -111,7 +111,8 @@ class PolicyModel(nn.Module):
         head is conditioned on (``keypose_input`` configs; None: the model's own estimate); locate
         (B, T, C, m, m) the static camera's ``locate`` features, which a config with a locator needs, and
         command (B, T) optionally its steps' gripper commands and locate_shift (B, 2) how far a training
-        copy's frames were shifted (``grmg.policy.locator``)."""
+        copy's frames were shifted (``grmg.policy.locator``). Given a keypose and no locate features,
+        the locator is not run (an agent's latched steps: its estimate would go unused)."""
         cfg, (b, t) = self.config, static.shape[:2]
         if t > cfg.history:
             raise ValueError(f"history of {t} steps is longer than the model's h={cfg.history}")
@@ -128,10 +129,10 @@ class PolicyModel(nn.Module):
             x = torch.cat([goal_tok + self.goal_emb, x], 1)
         h = self.trunk(x, self.mask(t, x.device))[:, self.layout.goal_tokens :].unflatten(1, (t, -1))
         located = None
-        if self.locator is not None:
-            if locate is None:
-                raise ValueError("a policy with a locator needs the static camera's locate features")
+        if self.locator is not None and locate is not None:
             located = self.locator(locate, text, has_text, states, command, locate_shift)
+        elif self.locator is not None and keypose is None:
+            raise ValueError("a policy with a locator needs the static camera's locate features or a keypose")
         return self._heads(h, states, actions, action_mask, latent_noise, decode_future, keypose, located)
 
     def _image_tokens(self, static, wrist, goal, text, has_text):
@@ -157,8 +158,8 @@ class PolicyModel(nn.Module):
         if self.keypose_head is not None:
             estimate = self.keypose_head(act_token)
         if self.keypose_in is not None:
-            assert estimate is not None
             if keypose is None:  # its own estimate, as a fixed input: the head learns only from its target
+                assert estimate is not None
                 keypose = keypose_estimate(estimate.detach(), states, self.config)
             act_token = act_token + self.keypose_in(keypose_offset(keypose, states, self.config))
         act = act_token.flatten(0, 1)
