@@ -293,15 +293,23 @@ def load_model_checkpoint(
 
 
 def init_weights(
-    model: torch.nn.Module, path: str | Path, task: str, what: str, fresh: str | None = None
+    model: torch.nn.Module,
+    path: str | Path,
+    task: str,
+    what: str,
+    fresh: str | None = None,
+    adapt: Callable[[dict[str, torch.Tensor], torch.nn.Module], dict[str, torch.Tensor]] | None = None,
 ) -> torch.nn.Module:
     """``model`` with the weights of checkpoint ``path`` (a ``--init``): refused with a one-line error
     naming ``--init PATH`` if the checkpoint is another model's or its weights do not fit this config.
     ``fresh`` names a submodule prefix (``"locator."``) that keeps its initial weights: the checkpoint's
     weights under it, and those this model has no place for, are left out, and every other weight of
-    the model must come from the checkpoint."""
+    the model must come from the checkpoint. ``adapt`` maps the checkpoint's weights onto this model
+    first (a model whose input grew: ``grmg.goalgen.model.widen_input``)."""
     source = f"--init {path}"
     _, weights = load_model_checkpoint(path, task, what, source=source)
+    if adapt is not None:
+        weights = adapt(weights, model)
     if fresh is not None:
         own = model.state_dict()
         weights = {k: v for k, v in weights.items() if k in own and not k.startswith(fresh)}

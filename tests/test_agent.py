@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from grmg.agents.grmg_agent import GRMGAgent, GRMGSettings, generation_seed, reg
 from grmg.agents.instructions import load_instructions
 from grmg.evaluation.chains import evaluate
 from grmg.goalgen import GoalGenerator
+from grmg.goalgen.model import GoalDiffusion, widen_input
 from grmg.images import resize_square
 from grmg.policy import Policy
 from grmg.policy.model import PolicyModel
@@ -120,6 +122,31 @@ def test_goal_noise_is_seeded_by_chain_subtask_and_generation(models: TinyModels
     assert goals[0].shape == (16, 16, 3) and goals[0].dtype == np.uint8
     assert np.array_equal(goals[0], goals[1]) and not np.array_equal(goals[0], goals[2])
     assert len({generation_seed(0, s, g) for s in range(3) for g in range(3)}) == 9
+
+
+def test_a_goal_generator_that_reads_motion_gets_the_frame_past_offset_steps_back(models: TinyModels, env) -> None:
+    """Regenerating every step, each goal's past frame is the frame the agent generated from two steps
+    earlier (`past_offset` 2); a subtask's first steps, with nothing that far back, get its first."""
+    policy, gen, _ = load(models)
+    model = GoalDiffusion(replace(gen.config, past_offset=2))
+    model.load_state_dict(widen_input(gen.model.state_dict(), model))
+    motion = GoalGenerator(model, device="cpu")
+    calls: list[tuple[np.ndarray, np.ndarray]] = []
+    generate = motion.generate
+
+    def spy(image, *args, past=None, **kwargs):
+        calls.append((image.copy(), past.copy()))
+        return generate(image, *args, past=past, **kwargs)
+
+    motion.generate = spy
+    agent = GRMGAgent(policy, motion, GRMGSettings(regenerate_every=1))
+    run(env, agent, "open_drawer", steps=5)
+    assert len(calls) == 5 and not np.array_equal(calls[0][0], calls[4][0])  # the arm moved
+    for k, (_, past) in enumerate(calls):
+        np.testing.assert_array_equal(past, calls[max(k - 2, 0)][0])
+    calls.clear()
+    run(env, agent, "close_drawer", steps=1)
+    np.testing.assert_array_equal(calls[0][1], calls[0][0])
 
 
 def test_temporal_ensemble_weights_overlapping_chunks() -> None:

@@ -22,7 +22,15 @@ from grmg.cli import main
 from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection, is_held_out, select_episodes
 from grmg.generation import GenerateConfig, generate
 from grmg.goalgen import GoalGenerator, get_config
-from grmg.goalgen.model import GoalDiffusion, diffusion_loss, dropout_masks, noise_scheduler, to_unit
+from grmg.goalgen.model import (
+    GoalDiffusion,
+    conditioning,
+    diffusion_loss,
+    dropout_masks,
+    noise_scheduler,
+    to_unit,
+    widen_input,
+)
 from grmg.goalgen.sampling import GoalSampler, sampler_timesteps
 from grmg.goalgen.train_task import GoalGenTask
 from grmg.pretrained import pretrained_dir
@@ -220,6 +228,46 @@ def test_cli_sets_a_model_field_and_starts_from_another_run(data: Path, tmp_path
         main([*base, "--out", str(tmp_path / "d"), "--steps", "1", "--init", "default"])  # the shipped one is cpu-sized
     with pytest.raises(SystemExit, match=r"--set 'nonsense=1'"):
         main([*base, "--out", str(tmp_path / "e"), "--steps", "1", "--set", "nonsense=1"])
+
+
+def test_a_past_offset_model_reads_the_frame_that_far_back(data: Path, tmp_path: Path) -> None:
+    """With `past_offset` P the samples carry the frame P steps back (the first frame where there is
+    none), a current-frame run starts such a model through `--init` as exactly itself (the past
+    frame's input weights at zero), and once those weights move the past frame changes the goal,
+    while no past frame means the current one (a still scene)."""
+    plain = GoalGenDataset.from_folder(data, Selection(split="all"), GoalGenDataConfig(16))
+    with_past = GoalGenDataset.from_folder(data, Selection(split="all"), GoalGenDataConfig(16, past_offset=2))
+    for i in (0, 1, 2, 5):
+        sample = with_past[i]
+        assert sample["past_frame"] == max(sample["frame"] - 2, 0)
+        np.testing.assert_array_equal(sample["past"], plain[i - (sample["frame"] - sample["past_frame"])]["image"])
+    assert "past" not in plain[0]
+    with pytest.raises(ValueError, match="past_offset"):
+        get_config("tiny", past_offset=-1)
+
+    base = ["train", "goalgen", "--data", str(data), "--config", "tiny", "--batch-size", "4", "--quiet"]
+    assert main([*base, "--out", str(tmp_path / "a"), "--steps", "2"]) == 0
+    old = GoalGenerator.from_checkpoint(tmp_path / "a", device="cpu")
+    task = GoalGenTask(data, get_config("tiny", past_offset=2), progress=False, init=tmp_path / "a")  # as --init does
+    new = GoalGenerator(task.build_model(), device="cpu")
+    assert new.config.past_offset == 2 and new.model.unet.conv_in.in_channels == 9
+    frames = np.stack([with_past[i]["image"].transpose(1, 2, 0) for i in (3, 9)])
+    moved = np.stack([with_past[i]["past"].transpose(1, 2, 0) for i in (3, 9)])
+    start = old.generate(frames, "open the drawer", 0.3, seed=1).astype(int)
+    same = new.generate(frames, "open the drawer", 0.3, seed=1, past=moved).astype(int)
+    assert np.abs(same - start).max() <= 1  # float rounding of a wider convolution, never more
+
+    with torch.no_grad():
+        new.model.unet.conv_in.weight[:, 6:].normal_(0, 0.5, generator=torch.Generator().manual_seed(0))
+    still = new.generate(frames, "open the drawer", 0.3, seed=1)
+    np.testing.assert_array_equal(new.generate(frames, "open the drawer", 0.3, seed=1, past=frames), still)
+    assert not np.array_equal(new.generate(frames, "open the drawer", 0.3, seed=1, past=moved), still)
+    with pytest.raises(ValueError, match="past must have the images' shape"):
+        new.generate(frames, "open the drawer", 0.3, past=moved[:1])
+    weights = widen_input(old.model.state_dict(), new.model)
+    assert weights["unet.conv_in.weight"].shape == new.model.unet.conv_in.weight.shape
+    image = torch.zeros(1, 3, 16, 16)
+    assert conditioning(image, None, new.config).shape[1] == 6 and conditioning(image, None, old.config) is image
 
 
 def test_checkpoint_round_trip_grid_and_rerun_log(data: Path, tmp_path: Path) -> None:

@@ -104,6 +104,8 @@ class AgentState:
     keypose: np.ndarray | None = None  # the latched world-frame keypose of this gripper phase
     phase_gripper: float | None = None  # the gripper command the phase began with
     history: deque = field(default_factory=deque)  # (static, wrist, state); frames as rendered with a backbone
+    # the subtask's latest static frames at the goal generator's size, as far back as its past_offset
+    recent: deque = field(default_factory=deque)
 
 
 def oracle_goal(env: TabletopEnv, task: Task, instruction: str, seed: int) -> np.ndarray:
@@ -130,7 +132,8 @@ class GRMGAgent:
         blank = pc.goal_size if pc.backbone else pc.image_size
         self._blank_goal = np.zeros((blank, blank, 3), np.uint8)
         self._ensemble = TemporalEnsemble(pc.chunk, settings.ensemble_decay) if settings.temporal_ensemble else None
-        self.state = AgentState(history=deque(maxlen=pc.history))
+        self.past_offset = int(goalgen.config.past_offset) if goalgen is not None else 0
+        self.state = AgentState(history=deque(maxlen=pc.history), recent=deque(maxlen=self.past_offset + 1))
 
     def start_task(self, task: Task | None, instruction: str, env: TabletopEnv | None = None) -> None:
         """A new subtask: empty history, progress 0, a fresh goal at the first step."""
@@ -140,6 +143,7 @@ class GRMGAgent:
             instruction=instruction,
             total_generations=s.total_generations,
             history=deque(maxlen=self.policy.config.history),
+            recent=deque(maxlen=self.past_offset + 1),
         )
         if self._ensemble is not None:
             self._ensemble.reset()
@@ -157,6 +161,8 @@ class GRMGAgent:
         size = self.policy.config.input_size
         static, wrist = (obs.images[c] if size is None else resize_square(obs.images[c], size) for c in CAMERAS)
         s.history.append((static, wrist, obs.state_vector()))
+        if self.past_offset:  # a goal generator that reads the motion: keep its past frame at hand
+            s.recent.append(resize_square(obs.images["static"], self.goalgen.config.image_size))
         s.generated_now = self.uses_goal and (s.step % self.interval == 0 if self.interval else s.step == 0)
         if s.generated_now:
             self._generate(obs.images["static"])
@@ -183,7 +189,8 @@ class GRMGAgent:
         if source == "generated":
             s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
             seed = generation_seed(self.settings.seed, s.subtask, s.generations)
-            s.goal = gen.generate(image, s.instruction, s.progress, seed=seed)
+            past = s.recent[0] if self.past_offset else None  # past_offset steps back, or the subtask's first
+            s.goal = gen.generate(image, s.instruction, s.progress, seed=seed, past=past)
         elif source == "oracle":
             s.goal = resize_square(self._oracle, gen.config.image_size)
         elif source == "copy":

@@ -1,9 +1,11 @@
 """Goal-generation samples (docs/architecture.md, "Goal generator"): every frame of every episode with text.
 
 A sample is the current static frame, the static frame ``N`` steps ahead (clamped to the last frame),
-the instruction and the progress bin of the current frame. GR-MG's code draws N uniformly from 20-22
-at 30 Hz, about 0.7 s; at our 10 Hz that is 7 steps, the default. The draw is a pure function of
-(seed, sample index), so a resumed run sees exactly the samples the interrupted one would have.
+the instruction and the progress bin of the current frame; with ``past_offset`` P also the frame P
+steps before it (clamped to the first frame), which shows the model how the scene is moving.
+GR-MG's code draws N uniformly from 20-22 at 30 Hz, about 0.7 s; at our 10 Hz that is 7 steps, the
+default. The draw is a pure function of (seed, sample index), so a resumed run sees exactly the
+samples the interrupted one would have.
 """
 
 from __future__ import annotations
@@ -24,11 +26,14 @@ class GoalGenDataConfig:
     image_size: int = 64
     goal_offset: tuple[int, int] = (7, 7)  # inclusive range of N, in control steps
     seed: int = 0
+    past_offset: int = 0  # P > 0: samples also carry "past", the frame P steps before the current one
 
     def __post_init__(self) -> None:
         lo, hi = self.goal_offset
         if not 1 <= lo <= hi:
             raise ValueError(f"goal_offset must satisfy 1 <= lo <= hi; got {self.goal_offset}")
+        if self.past_offset < 0:
+            raise ValueError(f"past_offset must be at least 0; got {self.past_offset}")
 
 
 def chw(frames: np.ndarray) -> np.ndarray:
@@ -75,7 +80,9 @@ class GoalGenDataset(Dataset):
         lo, hi = self.config.goal_offset
         offset = int(np.random.default_rng([self.config.seed, i]).integers(lo, hi + 1))
         goal = min(t + offset, ep.length - 1)
-        frames = ep.frames.get("static", np.array([t, goal]))
+        past = max(t - self.config.past_offset, 0)
+        frames = ep.frames.get("static", np.array([t, goal, past]))
+        extra = {"past": chw(frames[2]), "past_frame": past} if self.config.past_offset else {}
         return {
             "image": chw(frames[0]),
             "goal": chw(frames[1]),
@@ -84,4 +91,5 @@ class GoalGenDataset(Dataset):
             "episode": ep.meta.id,
             "frame": t,
             "goal_frame": goal,
+            **extra,
         }

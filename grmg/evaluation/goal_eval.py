@@ -64,7 +64,8 @@ def evaluate_goal_images(
     cfg = generator.config
     offset = cfg.goal_offset[0]
     selection = Selection(split=settings.split, holdout=settings.holdout, variants=settings.variants)
-    dataset = GoalGenDataset.from_folder(data, selection, GoalGenDataConfig(cfg.image_size, (offset, offset)))
+    data_config = GoalGenDataConfig(cfg.image_size, (offset, offset), past_offset=cfg.past_offset)
+    dataset = GoalGenDataset.from_folder(data, selection, data_config)
     if len(dataset) == 0:
         raise _empty_split_error(data, selection)
     picks = np.linspace(0, len(dataset) - 1, min(settings.samples, len(dataset))).round().astype(int)
@@ -74,7 +75,9 @@ def evaluate_goal_images(
         samples = [dataset[int(i)] for i in picks[start : start + settings.batch_size]]
         now = np.stack([s["image"].transpose(1, 2, 0) for s in samples])
         prog = [(s["progress_bin"] + 0.5) / 10 for s in samples]
-        generated.append(generator.generate(now, [s["instruction"] for s in samples], prog, seed=settings.seed + k))
+        past = np.stack([s["past"].transpose(1, 2, 0) for s in samples]) if cfg.past_offset else None
+        instructions = [s["instruction"] for s in samples]
+        generated.append(generator.generate(now, instructions, prog, seed=settings.seed + k, past=past))
         truth.append(np.stack([s["goal"].transpose(1, 2, 0) for s in samples]))
         current.append(now)
     truth_all, current_all = np.concatenate(truth), np.concatenate(current)

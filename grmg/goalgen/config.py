@@ -65,6 +65,12 @@ class GoalGenConfig(JsonConfig):
     # model at the last timestep, which uniform DDPM training visits once in a thousand samples; like
     # diffusers' timestep-bias training options, this spends training where inference happens.
     sampler_timestep_share: float = 0.0
+    # Motion: 0 conditions on the current frame alone (the paper's input); N > 0 also on the static
+    # frame N steps before it. One frame cannot say which way or how fast the arm moves (a hand going
+    # down to a block looks like one coming up from it), so the mean goal a one-step sampler returns
+    # blurs over both; two frames tell them apart. Where no frame is that far back (an episode's or a
+    # subtask's first steps) the earliest one stands in, in training and in closed loop alike.
+    past_offset: int = 0
 
     def __post_init__(self) -> None:
         if self.image_size % (2 ** (len(self.block_out_channels) - 1)):
@@ -85,6 +91,8 @@ class GoalGenConfig(JsonConfig):
             raise ValueError(f"prediction must be 'epsilon' or 'sample'; got {self.prediction!r}")
         if not 0.0 <= self.sampler_timestep_share <= 1.0:
             raise ValueError(f"sampler_timestep_share must be in [0, 1]; got {self.sampler_timestep_share}")
+        if self.past_offset < 0:
+            raise ValueError(f"past_offset must be at least 0; got {self.past_offset}")
         if self.drop_text + self.drop_image + self.drop_both > 1:
             raise ValueError("classifier-free dropout probabilities sum to more than 1")
 

@@ -79,23 +79,38 @@ class GoalGenerator:
         instruction: str | Sequence[str],
         progress: float | Sequence[float] = 0.0,
         seed: int | None = None,
+        past: np.ndarray | None = None,
     ) -> np.ndarray:
         """RGB uint8 (H, W, 3) or (B, H, W, 3) square images -> goal images of the same layout at the
-        model's resolution. A single instruction/progress applies to the whole batch."""
+        model's resolution. A single instruction/progress applies to the whole batch. ``past``: the
+        frames ``config.past_offset`` steps earlier, in the same layout, which a model with a
+        ``past_offset`` reads (None: the current ones, a still scene); other models ignore it."""
         single = image.ndim == 3
-        images = image[None] if single else image
-        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
-            raise ValueError(f"image must be uint8 (H, W, 3) or (B, H, W, 3); got {image.shape} {image.dtype}")
+        images = _as_batch("image", image)
+        past_images = None if past is None or not self.config.past_offset else _as_batch("past", past)
+        if past_images is not None and past_images.shape != images.shape:
+            raise ValueError(f"past must have the images' shape {image.shape}; got {past.shape}")
         b = len(images)
         instructions = [instruction] * b if isinstance(instruction, str) else list(instruction)
         prog = [float(progress)] * b if isinstance(progress, int | float) else [float(p) for p in progress]
         if len(instructions) != b or len(prog) != b:
             raise ValueError(f"{b} images need {b} instructions and progress values")
-        size = self.config.image_size
-        small = np.stack([resize_square(im, size) for im in images])
-        x = to_unit(torch.from_numpy(small).permute(0, 3, 1, 2)).to(self.device)
+        x, earlier = self._unit(images), None if past_images is None else self._unit(past_images)
         text = self.text.encode(self.prompts(instructions, prog))
         gen = torch.Generator().manual_seed(seed) if seed is not None else None
-        out = self._sample(x, text.tokens.to(self.device), text.mask.to(self.device), *self._null, generator=gen)
+        tokens, mask = text.tokens.to(self.device), text.mask.to(self.device)
+        out = self._sample(x, tokens, mask, *self._null, generator=gen, past=earlier)
         goals = to_uint8(out).permute(0, 2, 3, 1).cpu().numpy()
         return goals[0] if single else goals
+
+    def _unit(self, images: np.ndarray) -> torch.Tensor:
+        """(B, H, W, 3) uint8 -> (B, 3, S, S) in [-1, 1] at the model's resolution, on its device."""
+        small = np.stack([resize_square(im, self.config.image_size) for im in images])
+        return to_unit(torch.from_numpy(small).permute(0, 3, 1, 2)).to(self.device)
+
+
+def _as_batch(name: str, image: np.ndarray) -> np.ndarray:
+    images = image[None] if image.ndim == 3 else image
+    if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+        raise ValueError(f"{name} must be uint8 (H, W, 3) or (B, H, W, 3); got {image.shape} {image.dtype}")
+    return images

@@ -1,8 +1,8 @@
 """The progress-guided goal image diffusion model (InstructPix2Pix-style, in pixel space).
 
-The UNet sees the noisy goal image concatenated channel-wise with the current static image and
-cross-attends to the prompt's token embeddings. Training is DDPM with InstructPix2Pix's
-classifier-free dropout (text only, image only, both), which is what lets sampling
+The UNet sees the noisy goal image concatenated channel-wise with the current static image (and,
+with ``past_offset``, an earlier one) and cross-attends to the prompt's token embeddings. Training
+is DDPM with InstructPix2Pix's classifier-free dropout (text only, image only, both), which is what lets sampling
 (grmg.goalgen.sampling) guide by text and image separately. What is diffused (the goal or its change
 from the current frame) and what the UNet predicts (noise or the clean target) are config choices
 (GoalGenConfig.target / prediction).
@@ -35,7 +35,7 @@ class GoalDiffusion(nn.Module):
         attn = set(config.attention_levels)
         self.unet = UNet2DConditionModel(
             sample_size=config.image_size,
-            in_channels=6,  # noisy goal + current image
+            in_channels=6 + (3 if config.past_offset else 0),  # noisy goal + current image (+ past image)
             out_channels=3,
             layers_per_block=config.layers_per_block,
             block_out_channels=config.block_out_channels,
@@ -54,9 +54,30 @@ class GoalDiffusion(nn.Module):
         text_tokens: torch.Tensor,
         text_mask: torch.Tensor,
     ) -> torch.Tensor:
-        """Predicted noise for ``noisy`` goals given the current image and the prompt tokens."""
+        """The prediction for ``noisy`` goals given the conditioning images (``conditioning``) and the
+        prompt tokens."""
         x = torch.cat([noisy, cond_image], dim=1)
         return self.unet(x, timesteps, encoder_hidden_states=text_tokens, encoder_attention_mask=text_mask).sample
+
+
+def conditioning(image: torch.Tensor, past: torch.Tensor | None, config: GoalGenConfig) -> torch.Tensor:
+    """The images the UNet is conditioned on: the current one, and for a ``past_offset`` model the
+    earlier one too (None: the current one again, a scene standing still)."""
+    if not config.past_offset:
+        return image
+    return torch.cat([image, image if past is None else past], dim=1)
+
+
+def widen_input(weights: dict[str, torch.Tensor], model: nn.Module) -> dict[str, torch.Tensor]:
+    """A current-frame checkpoint's weights for a ``past_offset`` model (``--init``): the input
+    convolution's weights for the past frame start at zero, so the new model begins as exactly the
+    old one and learns from there what the motion adds."""
+    key = "unet.conv_in.weight"
+    have, want = weights.get(key), model.state_dict()[key]
+    if have is None or have.shape[1] >= want.shape[1]:
+        return weights
+    extra = have.new_zeros(have.shape[0], want.shape[1] - have.shape[1], *have.shape[2:])
+    return {**weights, key: torch.cat([have, extra], dim=1)}
 
 
 def to_target(goal: torch.Tensor, image: torch.Tensor, config: GoalGenConfig) -> torch.Tensor:
@@ -103,18 +124,20 @@ def diffusion_loss(
     null_mask: torch.Tensor,
     generator: torch.Generator | None = None,
     sampler_timesteps: torch.Tensor | None = None,
+    past: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The MSE of the configured prediction (noise or clean target) on a batch. ``image`` and ``goal``
     are in [-1, 1]; ``null_*`` is the
     encoding of the empty prompt, which replaces the text of the text-dropped samples. ``model`` may be
     a DistributedDataParallel wrapper, hence the separate ``config``; it is called exactly once.
     ``sampler_timesteps`` (those the configured sampler evaluates) receive a share
-    ``config.sampler_timestep_share`` of the samples; the others draw their timestep uniformly."""
+    ``config.sampler_timestep_share`` of the samples; the others draw their timestep uniformly. ``past``
+    is the earlier frame a ``past_offset`` model is also conditioned on (dropped with the image)."""
     b, device = goal.shape[0], goal.device
     drop_text, drop_image = (m.to(device) for m in dropout_masks(b, config, generator))
     tokens = torch.where(drop_text[:, None, None], null_tokens.expand_as(text_tokens), text_tokens)
     mask = torch.where(drop_text[:, None], null_mask.expand_as(text_mask), text_mask)
-    cond = image * (~drop_image)[:, None, None, None]
+    cond = conditioning(image, past, config) * (~drop_image)[:, None, None, None]
     target = to_target(goal, image, config)
     noise = torch.randn(goal.shape, generator=generator).to(device)
     t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator)

@@ -21,7 +21,7 @@ import torch
 from diffusers import DDIMScheduler, DPMSolverMultistepScheduler
 
 from grmg.goalgen.config import GoalGenConfig
-from grmg.goalgen.model import GoalDiffusion, diffusion_schedule, from_target
+from grmg.goalgen.model import GoalDiffusion, conditioning, diffusion_schedule, from_target
 
 Scheduler = DDIMScheduler | DPMSolverMultistepScheduler
 
@@ -74,18 +74,21 @@ class GoalSampler:
         null_tokens: torch.Tensor,
         null_mask: torch.Tensor,
         generator: torch.Generator | None = None,
+        past: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Goal images in [-1, 1] for current images in [-1, 1] (B, 3, H, W) and their prompts' tokens;
-        ``null_*`` is the encoding of the empty prompt (one row)."""
+        ``null_*`` is the encoding of the empty prompt (one row); ``past`` the earlier frames a
+        ``past_offset`` model also reads (None: the current ones)."""
         branches = self.branches()
         b = image.shape[0]
         null_t, null_m = null_tokens.expand_as(text_tokens), null_mask.expand_as(text_mask)
-        conditioning = {
-            "full": (image, text_tokens, text_mask),
-            "image": (image, null_t, null_m),
-            "none": (torch.zeros_like(image), null_t, null_m),
+        images = conditioning(image, past, self.config)
+        inputs = {
+            "full": (images, text_tokens, text_mask),
+            "image": (images, null_t, null_m),
+            "none": (torch.zeros_like(images), null_t, null_m),
         }
-        cond, tokens, mask = (torch.cat(parts) for parts in zip(*(conditioning[n] for n, _ in branches), strict=True))
+        cond, tokens, mask = (torch.cat(parts) for parts in zip(*(inputs[n] for n, _ in branches), strict=True))
         weights = [w for _, w in branches]
         x = torch.randn(image.shape, generator=generator).to(image.device)
         with self._lock:

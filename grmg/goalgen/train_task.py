@@ -20,7 +20,7 @@ from grmg.checkpoint import init_weights
 from grmg.datasets import GoalGenDataConfig, GoalGenDataset, Selection
 from grmg.goalgen.config import GoalGenConfig
 from grmg.goalgen.generator import TASK_NAME, GoalGenerator
-from grmg.goalgen.model import GoalDiffusion, diffusion_loss, noise_scheduler, to_unit
+from grmg.goalgen.model import GoalDiffusion, diffusion_loss, noise_scheduler, to_unit, widen_input
 from grmg.goalgen.sampling import sampler_timesteps
 from grmg.images import enlarge_for_viewing
 from grmg.progress import progress_prompt
@@ -52,7 +52,7 @@ class GoalGenTask(TrainTask):
         self.config = config
         self.selection = selection or Selection()
         self.cache_dir = cache_dir
-        self.data_config = GoalGenDataConfig(config.image_size, config.goal_offset, seed)
+        self.data_config = GoalGenDataConfig(config.image_size, config.goal_offset, seed, config.past_offset)
         self.scheduler = noise_scheduler(config)
         self.sampler_timesteps = sampler_timesteps(config) if config.sampler_timestep_share else None
         self.init = init
@@ -64,7 +64,9 @@ class GoalGenTask(TrainTask):
 
     def build_model(self) -> nn.Module:
         model = GoalDiffusion(self.config)
-        return model if self.init is None else init_weights(model, self.init, self.name, "a goal generator")
+        if self.init is None:
+            return model
+        return init_weights(model, self.init, self.name, "a goal generator", adapt=widen_input)
 
     def _dataset(self, split: str) -> GoalGenDataset:
         selection = replace(self.selection, split=split)
@@ -103,6 +105,7 @@ class GoalGenTask(TrainTask):
             null.tokens.to(device),
             null.mask.to(device),
             sampler_timesteps=self.sampler_timesteps,
+            past=to_unit(batch["past"]) if "past" in batch else None,
         )
         return loss, {}
 
@@ -112,8 +115,9 @@ class GoalGenTask(TrainTask):
         current = np.stack([s["image"].transpose(1, 2, 0) for s in samples])
         truth = np.stack([s["goal"].transpose(1, 2, 0) for s in samples])
         progress = [(s["progress_bin"] + 0.5) / 10 for s in samples]  # mid-bin: floors back to the same bin
+        past = np.stack([s["past"].transpose(1, 2, 0) for s in samples]) if "past" in samples[0] else None
         generated = GoalGenerator(ema_model, device=next(ema_model.parameters()).device).generate(
-            current, [s["instruction"] for s in samples], progress, seed=0
+            current, [s["instruction"] for s in samples], progress, seed=0, past=past
         )
         rows = [np.concatenate(row, axis=1) for row in zip(current, generated, truth, strict=True)]
         grid = enlarge_for_viewing(np.concatenate(rows, axis=0), current.shape[1], GRID_MIN_TILE)

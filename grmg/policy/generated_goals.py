@@ -88,9 +88,10 @@ class GeneratedGoalCache:
 
     def _compute(self, path: Path, meta: EpisodeMeta, length: int, target: Path) -> None:
         frames = generation_frames(length)
-        static = read_episode(path).images["static"][frames]
+        images = read_episode(path).images["static"]
+        past = images[np.maximum(frames - self.generator.config.past_offset, 0)]
         progress = [(int(f) + 1) / length for f in frames]
-        goals = self.generator.generate(static, meta.instruction, progress, seed=episode_seed(meta))
+        goals = self.generator.generate(images[frames], meta.instruction, progress, seed=episode_seed(meta), past=past)
         self.features.store(target, meta, np.stack([resize_square(g, self.size) for g in goals]))
 
 
