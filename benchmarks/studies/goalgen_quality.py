@@ -12,7 +12,8 @@ region's difference from copying in dB. ``--sampling ddim10`` scores every run w
 guidance 7.5 / 2.5; ``saved``, with the sampling settings each checkpoint saved (what the agent uses).
 A guidance sweep on the first ``--sweep-samples`` frames shows how much the two scales matter. Each
 run's model config (parameterisation), steps, first/last logged loss and logged training throughput
-are read from its folder.
+are read from its folder, with the frames it is conditioned on (``past_offset``) and the share of
+its training batches at the sampler's timestep (``sampler_timestep_share``).
 """
 
 from __future__ import annotations
@@ -61,6 +62,8 @@ def run_info(run: Path) -> dict:
         "step": config["step"],
         "target": m.get("target", "image"),
         "prediction": m.get("prediction", "epsilon"),
+        "past_offset": m.get("past_offset", 0),
+        "sampler_timestep_share": m.get("sampler_timestep_share", 0.0),
         "batch_size": config["train"]["batch_size"],
         "loss_first": log[0]["loss"] if log else None,
         "loss_last": log[-1]["loss"] if log else None,
@@ -115,15 +118,18 @@ def main() -> int:
         results["runs"][name] = {"run": shown(run), **info, "scores": scores.to_json(), "vs_copy_db": gain,
                                  "eval_s": round(wall, 1), "guidance_sweep": sweep}  # fmt: skip
         loss = "-" if info["loss_last"] is None else f"{info['loss_last']:.4f}"
-        rows.append([name, f"{info['target']} / {info['prediction']}", str(info["step"]), loss, info["sampling"],
-                     *cells(scores.full), f"{scores.changed.psnr:.2f}", f"{gain['full']:+.2f}",
+        frames_in = f"current, {info['past_offset']} back" if info["past_offset"] else "current"
+        share = f"{info['sampler_timestep_share']:g}"
+        rows.append([name, f"{info['target']} / {info['prediction']}", frames_in, share, str(info["step"]), loss,
+                     info["sampling"], *cells(scores.full), f"{scores.changed.psnr:.2f}", f"{gain['full']:+.2f}",
                      f"{gain['changed']:+.2f}"])  # fmt: skip
         print(f"{name}: {scores.to_json()} ({wall:.0f} s)", flush=True)
     results["copy_current_frame"] = copy.to_json()
-    rows.append(["copy of the current frame", "-", "-", "-", "-", *cells(copy.full), f"{copy.changed.psnr:.2f}",
+    rows.append(["copy of the current frame", *["-"] * 6, *cells(copy.full), f"{copy.changed.psnr:.2f}",
                  "-", "-"])  # fmt: skip
-    header = ["goals", "diffused / predicted", "steps", "last loss", "sampling", "MSE (0-255)", "PSNR dB", "SSIM",
-              "changed PSNR dB", "vs copy, full dB", "vs copy, changed dB"]  # fmt: skip
+    header = ["goals", "diffused / predicted", "frames in", "at the sampler's timestep", "steps", "last loss",
+              "sampling", "MSE (0-255)", "PSNR dB", "SSIM", "changed PSNR dB", "vs copy, full dB",
+              "vs copy, changed dB"]  # fmt: skip
     episodes = "held-out episodes" if args.split == "heldout" else "every episode"
     how = "10 DDIM steps" if args.sampling == "ddim10" else "each checkpoint's saved sampling"
     note = (
