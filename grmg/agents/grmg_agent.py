@@ -185,7 +185,8 @@ class GRMGAgent:
     def _generate(self, static: np.ndarray) -> None:
         s, gen, source = self.state, self.goalgen, self.settings.goal_source
         assert gen is not None
-        image = resize_square(static, gen.config.image_size)
+        # the frame the step kept for a motion-reading generator, else the same resize made here
+        image = s.recent[-1] if self.past_offset else resize_square(static, gen.config.image_size)
         if source == "generated":
             s.prompt, s.prompt_progress = gen.prompts([s.instruction], [s.progress])[0], s.progress
             seed = generation_seed(self.settings.seed, s.subtask, s.generations)

@@ -81,7 +81,8 @@ class GoalGenDataset(Dataset):
         offset = int(np.random.default_rng([self.config.seed, i]).integers(lo, hi + 1))
         goal = min(t + offset, ep.length - 1)
         past = max(t - self.config.past_offset, 0)
-        frames = ep.frames.get("static", np.array([t, goal, past]))
+        wanted = [t, goal, past] if self.config.past_offset else [t, goal]  # no frame read that goes unused
+        frames = ep.frames.get("static", np.array(wanted))
         extra = {"past": chw(frames[2]), "past_frame": past} if self.config.past_offset else {}
         return {
             "image": chw(frames[0]),

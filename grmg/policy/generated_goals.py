@@ -89,7 +89,8 @@ class GeneratedGoalCache:
     def _compute(self, path: Path, meta: EpisodeMeta, length: int, target: Path) -> None:
         frames = generation_frames(length)
         images = read_episode(path).images["static"]
-        past = images[np.maximum(frames - self.generator.config.past_offset, 0)]
+        offset = self.generator.config.past_offset
+        past = images[np.maximum(frames - offset, 0)] if offset else None
         progress = [(int(f) + 1) / length for f in frames]
         goals = self.generator.generate(images[frames], meta.instruction, progress, seed=episode_seed(meta), past=past)
         self.features.store(target, meta, np.stack([resize_square(g, self.size) for g in goals]))
