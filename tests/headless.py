@@ -26,7 +26,7 @@ TIMEOUT_MS = 60_000  # software WebGL on two cores: loading the page and the sce
 
 def open_page(playwright: Any, url: str, profile: Path) -> tuple[Any, Any]:
     """A Chromium context with a fresh profile in ``profile`` and a page showing the workbench at
-    ``url`` once its panel is up; returns (context, page); close the context when done."""
+    ``url`` once its panel is up; returns (context, page); hand both to ``close_page`` when done."""
     if not CHROMIUM.is_file():
         raise FileNotFoundError(f"{CHROMIUM} is missing: install Debian's chromium (.ci/run does)")
     context = playwright.chromium.launch_persistent_context(
@@ -41,3 +41,13 @@ def open_page(playwright: Any, url: str, profile: Path) -> tuple[Any, Any]:
     page.locator("canvas").first.wait_for(state="visible", timeout=TIMEOUT_MS)
     page.get_by_role("button", name="Record", exact=True).wait_for(state="visible", timeout=TIMEOUT_MS)
     return context, page
+
+
+def close_page(context: Any, page: Any) -> None:
+    """Leave the workbench for a blank page, then close the context.
+
+    Closing a context whose page still renders the scene in software WebGL and streams viser's
+    websocket once hung in ``BrowserContext.close`` on a loaded two-core machine; a blank page has
+    nothing left to render or receive, so the close has no busy renderer to wait on."""
+    page.goto("about:blank", timeout=TIMEOUT_MS)
+    context.close()

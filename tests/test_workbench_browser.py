@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from headless import open_page
+from headless import close_page, open_page
 from playwright.sync_api import sync_playwright
 from workbench_helpers import start_workbench, wait_for
 
@@ -31,7 +31,7 @@ def test_record_and_save_from_headless_chromium(tmp_path):
             wait_for(lambda: "Saved" in page.inner_text("body"), "the page's status line", 60)
             ARTIFACTS.mkdir(exist_ok=True)
             page.screenshot(path=str(ARTIFACTS / "workbench.png"))
-            context.close()
+            close_page(context, page)
     finally:
         bench.stop()
     (path,) = bench.config.recordings.glob("*.mcap")

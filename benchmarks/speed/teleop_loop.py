@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the
 
 import cv2
 import numpy as np
-from headless import open_page
+from headless import close_page, open_page
 from report import add_out_option, parse_args, save, settings
 from wsclient import ScriptedTab
 
@@ -168,7 +168,7 @@ def run(trials: int, seconds: float, browser: bool) -> dict[str, dict[str, float
                     context, page = open_page(p, bench.url, Path(tmp) / "profile")
                     page.wait_for_timeout(2000)
                     results["headless Chromium watching"] = measure(bench, tab, trials, seconds)
-                    context.close()
+                    close_page(context, page)
             tab.close()
         finally:
             bench.stop()

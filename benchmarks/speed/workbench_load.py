@@ -249,16 +249,17 @@ class LoadRun:
 
     @contextlib.contextmanager
     def _chromium(self):
-        from headless import open_page
+        from headless import close_page, open_page
         from playwright.sync_api import sync_playwright
 
         with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
-            context, self.page = open_page(p, self.bench.url, Path(profile))
+            context, page = open_page(p, self.bench.url, Path(profile))
+            self.page = page
             try:
                 yield
             finally:
                 self.page = None
-                context.close()
+                close_page(context, page)
 
     def _idle(self, seconds: float, phase: str) -> None:
         """Wait ``seconds``, sampling the RSS every ``rss_every_s`` (Chromium's driver is serviced
