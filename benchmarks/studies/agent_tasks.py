@@ -2,8 +2,9 @@
 its floors and ceiling, and the same policy with oracle, copy-the-current-frame and blank goals.
 
     MUJOCO_GL=egl python benchmarks/studies/agent_tasks.py [--policy default] [--goalgen default]
-        [--resets 10] [--chains 20] [--variants A,D] [--agents grmg,oracle,copy,blank,replay,random,expert]
-        [--workers 2] [--work runs/agent_tasks] [--out benchmarks/results/agent_tasks]
+        [--resets 10] [--chains 20] [--tasks A,B,...] [--seed 0] [--variants A,D]
+        [--agents grmg,oracle,copy,blank,replay,random,expert] [--workers 2] [--work runs/agent_tasks]
+        [--out benchmarks/results/agent_tasks]
 
 Every row is one `grmg eval` command (printed in the table), run as a user would run it; its full
 JSON report goes to the work folder, and a rerun skips the reports already there, so the table can
@@ -15,7 +16,8 @@ be built over several runs. Rows:
 - replay: blind replay of an expert demonstration of the same task from another reset (the floor a
   policy that replays one trajectory per task would score); random: random actions; expert: the
   scripted expert (the ceiling).
-Seeds start at 0 for every row, so every agent faces the same resets and chains.
+Seeds start at --seed (default 0) for every row, so every agent faces the same resets and chains;
+another --seed (and --work) gives a fresh set of them, to check a difference the first set shows.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ GOAL_SOURCES = {"grmg": "generated", "oracle": "oracle", "copy": "copy", "blank"
 def eval_args(agent: str, mode: str, variant: str, args: argparse.Namespace) -> list[str]:
     cmd = ["eval", "--variant", variant, "--mode", mode, "--workers", str(args.workers), "--quiet"]
     cmd += ["--resets", str(args.resets)] if mode == "tasks" else ["--chains", str(args.chains)]
+    cmd += ["--seed", str(args.seed)] if args.seed else []
+    cmd += ["--tasks", args.tasks] if args.tasks else []
     if agent in GOAL_SOURCES:
         cmd += ["--agent", "grmg", "--policy", args.policy, "--goalgen", args.goalgen]
         cmd += ["--goal-source", GOAL_SOURCES[agent], *args.agent_arg]
@@ -74,8 +78,10 @@ def summary(report: dict) -> dict:
 def tables(results: dict[str, dict[str, dict]], args: argparse.Namespace) -> str:
     variants = args.variants.split(",")
     head = [*(f"tasks on {v}" for v in variants), "chains on D: avg length", "1 in a row", "5 in a row"]
+    scope = f"{args.resets} resets per task, {args.chains} chains on D"
+    scope += f", seeds from {args.seed}" if args.seed else ""
     lines = [
-        f"# GR-MG agent vs its floors and ceiling ({args.resets} resets per task, {args.chains} chains on D)",
+        f"# GR-MG agent vs its floors and ceiling ({scope})",
         "",
         "| agent | " + " | ".join(head) + " |",
         "|---|" + "---|" * len(head),
@@ -115,6 +121,8 @@ def main() -> int:
     ap.add_argument("--goalgen", default="default", help="goal generator checkpoint or run (default: the shipped one)")
     ap.add_argument("--resets", type=int, default=10, help="resets per task (default 10)")
     ap.add_argument("--chains", type=int, default=20, help="chains on D (default 20; 0: none)")
+    ap.add_argument("--tasks", help="only these tasks, comma-separated (default: all; chains draw from them too)")
+    ap.add_argument("--seed", type=int, default=0, help="first seed of every row (default 0)")
     ap.add_argument("--variants", default="A,D", help="variants for single tasks (default A,D)")
     ap.add_argument("--agents", default="grmg,replay,random,expert,oracle,copy,blank", help="rows, in order")
     ap.add_argument("--chain-agents", default="grmg,replay,random,expert", help="rows that also run chains on D")
