@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
-# The shipped default, from nothing, on this kind of machine (2 CPU cores: about 4.5 hours in all):
+# The shipped default, from nothing, on this kind of machine (2 CPU cores: about 5.5 hours in all):
 #
 #   bash benchmarks/release/train_default.sh WORK [JOBS]
 #
 # 1. the policy's training set, `grmg data generate --recipe policy --seed 1000` (the same episodes
 #    as the shipped default's), and 40 fresh episodes of the held-out variant D whose goal frames the
 #    model card scores,
-# 2. the goal generator: the `cpu` configuration on 300 expert episodes (its preset steps), then on
-#    the policy's training set, with every sample at the one timestep its one-step sampler evaluates
-#    and the static frame 3 steps back as a second input (grmg/goalgen/config.py says why),
+# 2. the goal generator: the `cpu` configuration on 300 expert episodes (its preset steps), then two
+#    runs of 2000 steps on the policy's training set (lr 2e-4, then 1e-4), with every sample at the
+#    one timestep its one-step sampler evaluates and the static frame 3 steps back as a second input
+#    (grmg/goalgen/config.py says why),
 # 3. the `cpu` policy with a keypose input and a locator (its preset steps and batch), the
 #    backbone-feature cache filled by JOBS processes first (default: one per core), then its
 #    locator stage: a fresh locator (the `cells` head) alone, trained on that policy with the rest
@@ -32,9 +33,11 @@ grmg data generate --out "$WORK/D" --variants D --episodes 40 --seed 777 --quiet
 resume() { [ -d "$1/checkpoints" ] && echo --resume; true; }
 grmg data generate --out "$WORK/goalgen_data" --episodes 300 --seed 1000 --quiet
 grmg train goalgen --data "$WORK/goalgen_data" --out "$WORK/goalgen_first" --config cpu --quiet $(resume "$WORK/goalgen_first")
-GOALGEN=(--config cpu --steps 2000 --lr 2e-4 --warmup-steps 50 --set sampler_timestep_share=1.0 --set past_offset=3)
-grmg train goalgen --data "$WORK/data" --out "$WORK/goalgen" "${GOALGEN[@]}" --init "$WORK/goalgen_first" --quiet \
-  $(resume "$WORK/goalgen")
+GOALGEN=(--config cpu --steps 2000 --warmup-steps 50 --set sampler_timestep_share=1.0 --set past_offset=3)
+grmg train goalgen --data "$WORK/data" --out "$WORK/goalgen_second" "${GOALGEN[@]}" --lr 2e-4 --init "$WORK/goalgen_first" \
+  --quiet $(resume "$WORK/goalgen_second")
+grmg train goalgen --data "$WORK/data" --out "$WORK/goalgen" "${GOALGEN[@]}" --lr 1e-4 --init "$WORK/goalgen_second" \
+  --quiet $(resume "$WORK/goalgen")
 
 POLICY=(--config cpu --set keypose_input=true --set w_keypose=0.1 --set locator_size=128)
 grmg train policy --data "$WORK/data" --out "$WORK/trunk" "${POLICY[@]}" --feature-jobs "$JOBS" --quiet $(resume "$WORK/trunk")
@@ -45,7 +48,7 @@ grmg train policy --data "$WORK/data" --out "$WORK/policy" "${POLICY[@]}" "${LOC
 CARD=(--data-command "grmg data generate --out DATA --recipe policy --seed 1000; grmg data generate --out D --variants D --episodes 40 --seed 777"
   --trunk-command "OMP_NUM_THREADS=1 grmg train policy --data DATA --out TRUNK ${POLICY[*]} --feature-jobs $JOBS"
   --policy-command "OMP_NUM_THREADS=1 grmg train policy --data DATA --out RUN ${POLICY[*]} ${LOCATOR[*]} --stage locator --init TRUNK"
-  --goalgen-command "OMP_NUM_THREADS=1 grmg train goalgen --data DATA --out RUN ${GOALGEN[*]} --init FIRST, where FIRST = OMP_NUM_THREADS=1 grmg train goalgen --data G --out FIRST --config cpu and G = grmg data generate --out G --episodes 300 --seed 1000")
+  --goalgen-command "OMP_NUM_THREADS=1 grmg train goalgen --data DATA --out RUN ${GOALGEN[*]} --lr 1e-4 --init SECOND, where SECOND = the same with --lr 2e-4 --init FIRST, FIRST = OMP_NUM_THREADS=1 grmg train goalgen --data G --out FIRST --config cpu and G = grmg data generate --out G --episodes 300 --seed 1000")
 python3 benchmarks/release/ship_default.py --policy "$WORK/policy" --trunk "$WORK/trunk" --goalgen "$WORK/goalgen" \
   --data "$WORK/D" --split all --chains 0 "${CARD[@]}"
 python3 benchmarks/studies/agent_tasks.py --policy default --workers "$JOBS" --work "$WORK/agent_tasks"
