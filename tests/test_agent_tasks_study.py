@@ -1,5 +1,6 @@
 """benchmarks/studies/agent_tasks.py runs a row as the `grmg eval` command it prints: with --tasks
-and --seed, the report holds only those tasks, from those seeds, and says so in its title."""
+and --seed, the report holds only those tasks, from those seeds, and says so in its title; a work
+folder's report is reused for the same command only."""
 
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ def test_a_row_runs_only_the_given_tasks_from_the_given_seed(tmp_path: Path) -> 
     args = ["--agents", "expert", "--variants", "A", "--tasks", "turn_on_light,lift_red_block", "--resets", "2"]
     args += ["--seed", "5", "--chains", "0", "--workers", "1", "--work", str(tmp_path / "work"), "--out", str(out)]
     subprocess.run([sys.executable, str(STUDY), *args], check=True, capture_output=True)
+    again = subprocess.run([sys.executable, str(STUDY), *args, "--workers", "2"], capture_output=True, text=True)
+    assert again.returncode == 0  # the same command (more workers do not change a report): reused
     report = json.loads((tmp_path / "work" / "expert_tasks_A.json").read_text())
     assert [(a["task"], a["seed"]) for a in report["attempts"]] == [
         ("turn_on_light", 5),
@@ -27,3 +30,15 @@ def test_a_row_runs_only_the_given_tasks_from_the_given_seed(tmp_path: Path) -> 
     table = out.with_suffix(".md").read_text()
     assert "seeds from 5" in table.splitlines()[0]
     assert "| lift_red_block | 2/2 |" in table and "push_red_block_left" not in table
+
+
+def test_a_report_of_other_seeds_is_refused_not_reused(tmp_path: Path) -> None:
+    work = tmp_path / "work"
+    args = ["--agents", "expert", "--variants", "A", "--tasks", "turn_on_light", "--resets", "1", "--chains", "0"]
+    args += ["--workers", "1", "--work", str(work), "--out", str(tmp_path / "study")]
+    subprocess.run([sys.executable, str(STUDY), *args], check=True, capture_output=True)
+    other = subprocess.run([sys.executable, str(STUDY), *args, "--seed", "7"], capture_output=True, text=True)
+    assert other.returncode != 0
+    assert "expert_tasks_A.json holds the report of another command" in other.stderr
+    report = json.loads((work / "expert_tasks_A.json").read_text())
+    assert [a["seed"] for a in report["attempts"]] == [0]  # the first report, left as it was

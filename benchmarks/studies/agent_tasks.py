@@ -49,9 +49,22 @@ def eval_args(agent: str, mode: str, variant: str, args: argparse.Namespace) -> 
     return cmd
 
 
+def without_workers(command: str) -> list[str]:
+    """A command's words less its ``--workers N``, which does not change a report."""
+    words = command.split()
+    i = words.index("--workers") if "--workers" in words else len(words)
+    return words[:i] + words[i + 2 :]
+
+
 def run(cmd: list[str], out: Path) -> dict:
-    """The report at ``out``, running the command first unless a previous run left it."""
-    if not out.exists():
+    """The report at ``out``, running the command first unless a previous run left it. A report left
+    by another command (other seeds, tasks, resets or models in the same work folder) is refused,
+    not reused."""
+    if out.exists():
+        left = json.loads(out.read_text()).get("command", "")
+        if without_workers(left) != without_workers("grmg " + " ".join(cmd)):
+            raise SystemExit(f"{out} holds the report of another command ({left}); give another --work")
+    else:
         tmp = out.with_suffix(".partial.json")
         started = time.perf_counter()
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
