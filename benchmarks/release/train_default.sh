@@ -17,7 +17,8 @@
 # 4. the export into grmg/pretrained/default with its model card (benchmarks/release/ship_default.py),
 # 5. the agent study on the exported policy and goal generator
 #    (benchmarks/studies/agent_tasks.py: single tasks on A and D, chains on D, next to the replay,
-#    random and expert rows), whose table then goes into the model card.
+#    random and expert rows and the same policy with oracle, copied and black goals), whose table
+#    then goes into the model card.
 # Every step skips what WORK already holds (generation skips written episodes, the training resumes,
 # the study reuses its reports), so an interrupted run continues where it stopped.
 set -euo pipefail

@@ -138,7 +138,11 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="first seed of every row (default 0)")
     ap.add_argument("--variants", default="A,D", help="variants for single tasks (default A,D)")
     ap.add_argument("--agents", default="grmg,replay,random,expert,oracle,copy,blank", help="rows, in order")
-    ap.add_argument("--chain-agents", default="grmg,replay,random,expert", help="rows that also run chains on D")
+    ap.add_argument(
+        "--chain-agents",
+        default="grmg,replay,random,expert,oracle,copy,blank",
+        help="rows that also run chains on D (default: every row; a chain's goal source matters there too)",
+    )
     ap.add_argument("--workers", type=int, default=2, help="processes per evaluation (default 2)")
     ap.add_argument("--agent-arg", action="append", default=[], help="extra argument for the GR-MG rows (repeat)")
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "agent_tasks", help="reports, reused by reruns")
