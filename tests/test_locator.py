@@ -197,16 +197,20 @@ def test_a_given_keypose_leaves_the_locator_unrun(recordings: Path, tmp_path: Pa
     episode = read_episode(sorted(recordings.glob("*.mcap"))[0])
     static, wrist, states = episode.images["static"][:2], episode.images["wrist"][:2], episode.states[:2]
     policy.act(static, wrist, states, "lift the red block", static[-1])
-    assert len(calls) == 2 and policy.last_keypose is not None  # a first step: two passes
+    first = len(calls)  # a first step: one pass or two (the next test says when)
+    assert first in (1, 2) and policy.last_keypose is not None
     policy.act(static, wrist, states, "lift the red block", static[-1], keypose=policy.last_keypose, command=1.0)
-    assert len(calls) == 2 and policy.last_keypose is None
+    assert len(calls) == first and policy.last_keypose is None
 
 
 def test_a_first_step_is_located_for_the_command_it_issues(recordings: Path, tmp_path: Path) -> None:
     """A door or drawer task closes the fingers at its first step while they are still open. Told no
     command, the policy gives the estimate for the command its own first pass issues, not for the
-    fingers' opening (the estimate the agent then latches for the whole task)."""
+    fingers' opening (the estimate the agent then latches for the whole task). Only a first pass
+    that issues another command than the fingers' opening runs a second one."""
     model = PolicyTask(recordings, LOCATE, feature_dir=tmp_path / "f", progress=False).build_model().eval()
+    calls: list[int] = []
+    model.locator.register_forward_hook(lambda *_: calls.append(1))
     policy = Policy(model)
     episode = read_episode(sorted(recordings.glob("*.mcap"))[0])
     static, wrist, states = episode.images["static"][:1], episode.images["wrist"][:1], episode.states[:1]
@@ -215,9 +219,11 @@ def test_a_first_step_is_located_for_the_command_it_issues(recordings: Path, tmp
     for bias, name in ((-20.0, "closes"), (20.0, "stays open")):
         with torch.no_grad():
             model.action_head.gripper.bias.fill_(bias)
+        calls.clear()
         chunk, _ = policy.act(static, wrist, states, "open the drawer", static[-1])
         estimates[name] = policy.last_keypose.copy()
         assert chunk[0, 6] == (0.0 if name == "closes" else 1.0)
+        assert len(calls) == (2 if name == "closes" else 1)
         for command in (0.0, 1.0):
             policy.act(static, wrist, states, "open the drawer", static[-1], command=command)
             estimates[command] = policy.last_keypose.copy()

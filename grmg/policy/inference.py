@@ -21,6 +21,7 @@ from grmg.images import resize_square
 from grmg.policy.config import PolicyConfig
 from grmg.policy.features import FrameFeatures
 from grmg.policy.instructions import SentenceEncoder, default_encoder, embed_instructions
+from grmg.policy.locator import opening_commands
 from grmg.policy.model import PolicyModel, PolicyOutput
 from grmg.policy.state import keypose_estimate, to_env_actions
 
@@ -153,8 +154,11 @@ class Policy:
             # training the locator is told each step's own command, and a door or drawer task
             # closes the fingers at its first step, so the fingers' opening would pick the estimate
             # the locator was never trained to give there (and the agent latches it).
-            # So the step runs again, told the command its first pass issues.
-            out = forward(float(out.gripper_logit[0, -1, 0] > 0))
+            # So the step runs again, told the command its first pass issues, unless that is the
+            # command the fingers' opening already gave every step of the first pass.
+            issued = bool(out.gripper_logit[0, -1, 0] > 0)
+            if not bool((opening_commands(states_in, cfg) == issued).all()):
+                out = forward(float(issued))
         self.last_keypose = None
         if out.keypose is not None:
             self.last_keypose = keypose_estimate(out.keypose[0, -1], states_in[0, -1], cfg).cpu().numpy()

@@ -58,6 +58,12 @@ CAMERA_AXES = static_camera_axes()  # the static camera's right, up, forward: wh
 CAMERA_TAN = math.tan(math.radians(STATIC_CAMERA_FOVY) / 2)
 
 
+def opening_commands(states: torch.Tensor, config: PolicyConfig) -> torch.Tensor:
+    """(..., T) True where a step's fingers are more than half open: the command a locator told no
+    command locates for (``Policy.act`` compares it with the one its first pass issues)."""
+    return states[..., 7] > 0.5 * config.gripper_scale
+
+
 @dataclass
 class Located:
     """What a locator gives the policy: the keypose estimate and, from a ``cells`` locator, the
@@ -108,7 +114,7 @@ class _Locator(nn.Module):
         shifted, in ``cell_grid`` units (None: not shifted, as in closed loop)."""
         x, cond = self._cells(features, text, has_text)
         if command is None:
-            command = states[..., 7] > 0.5 * self.config.gripper_scale
+            command = opening_commands(states, self.config)
         return self._read(x, cond, states, command > 0.5, shift)
 
     def _read(self, x, cond, states, open_, shift) -> Located:
