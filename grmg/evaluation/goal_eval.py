@@ -73,12 +73,9 @@ def evaluate_goal_images(
     batches = range(0, len(picks), settings.batch_size)
     for k, start in enumerate(tqdm(batches, desc="goal images", unit="batch", disable=not progress)):
         samples = [dataset[int(i)] for i in picks[start : start + settings.batch_size]]
-        now = np.stack([s["image"].transpose(1, 2, 0) for s in samples])
-        prog = [(s["progress_bin"] + 0.5) / 10 for s in samples]
-        past = np.stack([s["past"].transpose(1, 2, 0) for s in samples]) if cfg.past_offset else None
-        instructions = [s["instruction"] for s in samples]
-        generated.append(generator.generate(now, instructions, prog, seed=settings.seed + k, past=past))
-        truth.append(np.stack([s["goal"].transpose(1, 2, 0) for s in samples]))
+        now, goals, true = generator.generate_for_samples(samples, seed=settings.seed + k)
+        generated.append(goals)
+        truth.append(true)
         current.append(now)
     truth_all, current_all = np.concatenate(truth), np.concatenate(current)
     return GoalEvalReport(

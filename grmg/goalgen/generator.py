@@ -103,6 +103,16 @@ class GoalGenerator:
         goals = to_uint8(out).permute(0, 2, 3, 1).cpu().numpy()
         return goals[0] if single else goals
 
+    def generate_for_samples(self, samples: Sequence[dict], seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(current, generated, true goal) images (B, H, W, 3) for ``GoalGenDataset`` samples: each
+        sample's frame, instruction, progress at mid-bin (which floors back to the same bin) and, where
+        the samples carry one, past frame."""
+        current, truth = (np.stack([s[k].transpose(1, 2, 0) for s in samples]) for k in ("image", "goal"))
+        past = np.stack([s["past"].transpose(1, 2, 0) for s in samples]) if "past" in samples[0] else None
+        progress = [(s["progress_bin"] + 0.5) / 10 for s in samples]
+        goals = self.generate(current, [s["instruction"] for s in samples], progress, seed=seed, past=past)
+        return current, goals, truth
+
     def _unit(self, images: np.ndarray) -> torch.Tensor:
         """(B, H, W, 3) uint8 -> (B, 3, S, S) in [-1, 1] at the model's resolution, on its device."""
         small = np.stack([resize_square(im, self.config.image_size) for im in images])

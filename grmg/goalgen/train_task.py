@@ -112,13 +112,8 @@ class GoalGenTask(TrainTask):
     def sample(self, ema_model: nn.Module, step: int, out_dir: Path) -> None:
         """A grid of held-out (current, generated, true goal) rows, PNG + Rerun, fixed samples and seed."""
         samples = self._grid_samples = self._grid_samples or self._pick_grid_samples()
-        current = np.stack([s["image"].transpose(1, 2, 0) for s in samples])
-        truth = np.stack([s["goal"].transpose(1, 2, 0) for s in samples])
-        progress = [(s["progress_bin"] + 0.5) / 10 for s in samples]  # mid-bin: floors back to the same bin
-        past = np.stack([s["past"].transpose(1, 2, 0) for s in samples]) if "past" in samples[0] else None
-        generated = GoalGenerator(ema_model, device=next(ema_model.parameters()).device).generate(
-            current, [s["instruction"] for s in samples], progress, seed=0, past=past
-        )
+        generator = GoalGenerator(ema_model, device=next(ema_model.parameters()).device)
+        current, generated, truth = generator.generate_for_samples(samples, seed=0)
         rows = [np.concatenate(row, axis=1) for row in zip(current, generated, truth, strict=True)]
         grid = enlarge_for_viewing(np.concatenate(rows, axis=0), current.shape[1], GRID_MIN_TILE)
         out_dir.mkdir(parents=True, exist_ok=True)
