@@ -60,23 +60,25 @@ def run(cmd: list[str], out: Path) -> dict:
     """The report at ``out``, running the command first unless a previous run left it. A report left
     by another command (other seeds, tasks, resets or models in the same work folder) is refused,
     not reused."""
+    command = "grmg " + " ".join(cmd)
     if out.exists():
-        left = json.loads(out.read_text()).get("command", "")
-        if without_workers(left) != without_workers("grmg " + " ".join(cmd)):
+        report = json.loads(out.read_text())
+        left = report.get("command", "")
+        if without_workers(left) != without_workers(command):
             raise SystemExit(f"{out} holds the report of another command ({left}); give another --work")
-    else:
-        tmp = out.with_suffix(".partial.json")
-        started = time.perf_counter()
-        env = {**os.environ, "OMP_NUM_THREADS": "1"}
-        done = subprocess.run([sys.executable, "-m", "grmg.cli", *cmd, "--out", str(tmp)], env=env, cwd=ROOT)
-        if done.returncode:
-            raise SystemExit(f"grmg {' '.join(cmd)} failed (exit {done.returncode})")
-        report = json.loads(tmp.read_text())
-        report["command"] = "grmg " + " ".join(cmd)
-        report["command_wall_s"] = round(time.perf_counter() - started, 1)
-        out.write_text(json.dumps(report, indent=1))
-        tmp.unlink()
-    return json.loads(out.read_text())
+        return report
+    tmp = out.with_suffix(".partial.json")
+    started = time.perf_counter()
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-m", "grmg.cli", *cmd, "--out", str(tmp)], env=env, cwd=ROOT)
+    if done.returncode:
+        raise SystemExit(f"{command} failed (exit {done.returncode})")
+    report = json.loads(tmp.read_text())
+    report["command"] = command
+    report["command_wall_s"] = round(time.perf_counter() - started, 1)
+    out.write_text(json.dumps(report, indent=1))
+    tmp.unlink()
+    return report
 
 
 def pct(v: float | None) -> str:
