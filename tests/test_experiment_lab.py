@@ -8,6 +8,7 @@ import json
 import math
 import statistics
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,7 @@ import tables
 
 from grmg.agents.baselines import RandomAgent
 from grmg.evaluation.chains import evaluate
+from grmg.evaluation.tasks import evaluate_tasks
 from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
 
@@ -51,7 +53,9 @@ def test_tables_and_ordering(reports) -> None:
         return {"generated": {"full": full}}
 
     goals = tables.goal_rows({"g": [report(mse=10.0, psnr=20.0, ssim=0.5), report(mse=20.0, psnr=22.0, ssim=0.7)]})
-    assert goals == [["g", "15.0 ± 7.1", "21.00 ± 1.41", "0.600 ± 0.141"]]
+    assert goals == [["g", "15.0 ± 7.1", "21.00 ± 1.41", "0.600 ± 0.141", "", ""]]  # no changed region
+    changed = {"generated": {"full": {"mse": 1.0, "psnr": 30.0, "ssim": 0.9}, "changed": {"psnr": 18.5, "ssim": 0.4}}}
+    assert tables.goal_rows({"g": [changed]})[0][4:] == ["18.50", "0.400"]
     two = {
         "a": [report(psnr=20.0, ssim=0.6), report(psnr=21.0, ssim=0.5)],
         tables.COPY: [report(psnr=19.0, ssim=0.7), report(psnr=22.0, ssim=0.7)],
@@ -78,3 +82,131 @@ def test_write_saves_markdown_and_json_with_settings_and_steps(reports, tmp_path
     assert saved["settings"]["scale"] == "tiny" and saved["settings"]["chains"] == 10
     assert saved["results"]["random"]["avg_len"] == reports["random"]["avg_len"]
     assert saved["steps"][0]["reused"] and saved["wall_s"]["all_steps"] == 12.0
+
+
+@pytest.fixture(scope="module")
+def task_reports() -> dict[str, dict]:
+    """Single-task reports of a hurried expert (some tasks done, some out of time) and the random agent."""
+    env = EnvConfig(variant="D", image_size=64, render=False)
+    names = ["open_drawer", "lift_red_block"]
+
+    def run(make_agent, max_steps: int) -> dict:
+        report = evaluate_tasks(
+            make_agent, resets=2, seed=5, tasks=names, max_steps=max_steps, env_config=env, progress=False
+        )
+        return report.to_json()
+
+    return {"hurried expert": run(ExpertAgent, 25), "random": run(RandomAgent, 10)}
+
+
+def test_the_first_agent_is_compared_with_each_other_by_its_gap_and_spread(reports, task_reports) -> None:
+    rows = {k: [v] for k, v in reports.items()}
+    tasks = {k: [v] for k, v in task_reports.items()}
+    gap = reports["hurried expert"]["avg_len"] - reports["random"]["avg_len"]
+    se = max(tables.chain_se(r) for r in reports.values())
+    text = tables.versus_first(rows, ["hurried expert", "random"], tasks)
+    assert text.startswith(f"hurried expert minus random: {gap:+.2f} in average length (per seed {gap:+.2f})")
+    assert f"than one standard error of the chains ({se:.2f})" in text
+    points = 100 * (task_reports["hurried expert"]["mean_task_success"] - task_reports["random"]["mean_task_success"])
+    assert f"{points:+.1f} points of single-task success" in text
+    # Two seeds: the spread is the larger sd over seeds of the two rows, and the gaps are paired.
+    low = {**reports["hurried expert"], "avg_len": reports["hurried expert"]["avg_len"] - 1.0}
+    two = {"hurried expert": [reports["hurried expert"], low], "random": [reports["random"], reports["random"]]}
+    text = tables.versus_first(two, ["hurried expert", "random"])
+    assert f"per seed {gap:+.2f}, {gap - 1:+.2f}" in text and "than the seeds' spread (0.71)" in text
+    assert "points" not in text
+
+
+def test_single_task_success_gets_its_own_column(reports, task_reports) -> None:
+    report = task_reports["hurried expert"]
+    m = report["mean_task_success"]
+    attempts = sum(v["attempts"] for v in report["per_task"].values())
+    assert tables.task_cell([report]) == f"{100 * m:.1f}% ± {100 * math.sqrt(m * (1 - m) / attempts):.1f}"
+    rows = tables.chain_rows({k: [v] for k, v in reports.items()}, {}, {"hurried expert": [report]})
+    assert rows[0][7] == tables.task_cell([report]) and rows[1][7] == ""  # random: no single tasks given
+    table = tables.chain_table({k: [v] for k, v in reports.items()}, {}, tasks={"hurried expert": [report]})
+    assert "| agent | 1 | 2 | 3 | 4 | 5 | avg len | single tasks on D | paper |" in table
+
+
+def test_the_shipped_scale_trains_with_the_shipped_default_flags() -> None:
+    script = (Path(__file__).resolve().parents[1] / "benchmarks" / "release" / "train_default.sh").read_text()
+    for flags in (lab.POLICY_RECIPE, lab.LOCATOR_RECIPE, lab.GOALGEN_RECIPE):
+        assert " ".join(flags) in script
+    for lr in lab.GOALGEN_LRS:
+        assert f"--lr {lr}" in script
+    assert (
+        f"--recipe policy --seed {lab.RECIPE_SEED}" in script and f"--episodes 300 --seed {lab.RECIPE_SEED}" in script
+    )
+
+
+def test_only_the_shipped_scales_plain_seed_0_is_the_shipped_default(tmp_path) -> None:
+    args = argparse.Namespace(scale="shipped", seeds=2, workers=1, work=tmp_path, only=None)
+    x = lab.Lab("probe", args)
+    recipe = x._recipe_data("full")[1]
+    assert x._shipped("policy", 0, recipe, stage="finetune", text=True) == lab.SHIPPED
+    assert x._shipped("goal generator", 0, recipe, progress=True) == lab.SHIPPED
+    assert [st["kind"] for st in x.steps] == ["shipped", "shipped"]
+    assert x._shipped("policy", 1, recipe, stage="finetune") is None
+    assert x._shipped("policy", 0, recipe, text=False) is None
+    assert x._shipped("policy", 0, recipe, fraction=0.1) is None
+    assert x._shipped("goal generator", 0, recipe, progress=False) is None
+    assert x._shipped("goal generator", 0, tmp_path / "other", progress=True) is None
+    tiny = lab.Lab("probe", argparse.Namespace(scale="tiny", seeds=1, workers=1, work=tmp_path, only=None))
+    assert tiny._shipped("policy", 0, recipe, stage="finetune") is None
+
+
+MICRO = lab.Scale("tiny", 32, 2, 1, 1, 1, 1, 1, 1, 1)
+
+
+def test_invocations_sharing_a_work_folder_run_a_step_once(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    labs = [
+        lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=0)) for _ in "ab"
+    ]
+    with ThreadPoolExecutor(2) as pool:
+        folders = list(pool.map(lambda x: x.data("full", 0), labs))
+    assert folders[0] == folders[1]
+    assert sorted(st["reused"] for x in labs for st in x.steps) == [False, True]  # one ran it, one waited
+    assert len(list(folders[0].glob("*.mcap"))) == 2
+
+
+def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    x = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))
+    folder = x.data("full", 0)
+    first = {p.name: p.stat().st_ino for p in folder.glob("*.mcap")}
+    folder.with_name(folder.name + ".done.json").unlink()  # as if killed before its marker was written
+    next(iter(folder.glob("*.mcap"))).unlink()  # ... with one episode still to write
+    again = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))
+    assert again.data("full", 0) == folder
+    assert again.steps[0]["resumed"] and not again.steps[0]["reused"]
+    now = {p.name: p.stat().st_ino for p in folder.glob("*.mcap")}
+    kept = set(first) & set(now)
+    assert len(now) == 2 and len(kept) == 1 and all(first[n] == now[n] for n in kept)
+
+
+def test_a_run_of_one_seed_writes_no_table(reports, tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    x = lab.Lab("probe", argparse.Namespace(scale="tiny", seeds=2, workers=1, work=tmp_path / "w", only=1))
+    assert x.seeds == [1]
+    x.write("Probe", ["text"], {"results": reports})
+    assert not (tmp_path / "results").exists()
+
+
+def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    args = argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / "w", only=None, table_only=True)
+    x = lab.Lab("probe", args)
+    with pytest.raises(lab.NotDone, match="step 'data full seed 0' is not in"):
+        x.data("full", 0)
+    assert not list((tmp_path / "w").glob("data/*/*.mcap"))  # nothing generated
+    assert x.row("GR-MG", 0, x.data, "full", 0) is None and x.missing == {"GR-MG": [0]}
+    assert x.row("random", 0, lambda: reports["random"]) is reports["random"]
+    assert x.complete({"GR-MG": [], "random": [reports["random"]]}) == {"random": [reports["random"]]}
+    x.write("Probe", ["text"], {"results": {}})
+    assert (
+        "Not run yet (their steps are not all in the work folder): GR-MG (seed 0)."
+        in (tmp_path / "results" / "probe.md").read_text()
+    )
+    assert json.loads((tmp_path / "results" / "probe.json").read_text())["not_run_yet"] == {"GR-MG": [0]}

@@ -12,8 +12,12 @@ the fully-annotated data (`grmg train policy --stage finetune`, plain, `--no-tex
   w/o text        the --no-text policy (goal image only) + the goal generator with progress
   w/o goal image  the --no-goal-image policy (text only, GR-1-like); no goal generator
 
-plus the scripted expert (ceiling) and the random agent (floor) on the same chains. Writes
-benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (see lab.py).
+plus blind replay of a demonstration, the scripted expert (ceiling) and the random agent (floor) on
+the same chains. Where the scale has single tasks (`shipped`: 10 resets per task), every agent also
+runs `grmg eval --mode tasks` on D. Each agent is evaluated as soon as its models exist (GR-MG and
+the agents without models first), so a run stopped midway has its first rows; --table-only writes
+them. Writes benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (see
+lab.py).
 """
 
 from __future__ import annotations
@@ -21,28 +25,45 @@ from __future__ import annotations
 import lab
 import tables
 
-PAPER = {"GR-MG": 4.04, "w/o progress": 3.76, "w/o text": 3.46, "w/o goal image": 3.42}
+PAPER = {"GR-MG": 4.04, "w/o progress": 3.76, "w/o text": 3.46, "w/o goal image": 3.42}  # the paper's order
+REPLAY = "blind replay of a demonstration"
+FIXED = {REPLAY: "replay", tables.CEILING: "expert", tables.FLOOR: "random"}  # agents without models
+# The evaluation order: GR-MG and the agents without models first, then the cheapest ablation to train
+ORDER = ["GR-MG", *FIXED, "w/o goal image", "w/o text", "w/o progress"]
+
+
+def models(x: lab.Lab, label: str, full, seed: int) -> tuple:
+    """(agent, policy, goal generator) of a row, trained or found in the work folder when its turn comes."""
+    if label in FIXED:
+        return FIXED[label], None, None
+    policy = x.policy(full, seed, text=label != "w/o text", goal_image=label != "w/o goal image")
+    goalgen = None if label == "w/o goal image" else x.goalgen(full, seed, progress=label != "w/o progress")
+    return "grmg", policy, goalgen
+
+
+def evaluate(x: lab.Lab, label: str, full, seed: int) -> tuple[dict, dict | None]:
+    """A row's chains on D, and its single tasks on D where the scale has them."""
+    agent, policy, goalgen = models(x, label, full, seed)
+    chains = x.chains(agent, seed, policy, goalgen, name=label)
+    return chains, x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None
 
 
 def main() -> None:
     x = lab.Lab("ablations", lab.parse_args(__doc__))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, tables.CEILING, tables.FLOOR]}
+    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, *FIXED]}  # the table's order
+    tasks: dict[str, list[dict]] = {k: [] for k in rows}
     sizes = {}
     for seed in x.seeds:
         full = x.data("full", seed)
         sizes[seed] = {"train (A-C)": x.sizes(full)}
-        goalgen, policy = x.goalgen(full, seed), x.policy(full, seed)
-        agents = {
-            "GR-MG": (policy, goalgen),
-            "w/o progress": (policy, x.goalgen(full, seed, progress=False)),
-            "w/o text": (x.policy(full, seed, text=False), goalgen),
-            "w/o goal image": (x.policy(full, seed, goal_image=False), None),
-        }
-        for label, (pol, gen) in agents.items():
-            rows[label].append(x.chains("grmg", seed, pol, gen, name=label))
-        for label, report in x.bounds(seed).items():
-            rows[label].append(report)
-    x.write_chains("Table I (top): ABC->D, GR-MG and its ablations", rows, PAPER, {"data": sizes})
+        for label in ORDER:
+            if done := x.row(label, seed, evaluate, x, label, full, seed):
+                rows[label].append(done[0])
+                tasks[label].append(done[1])
+    title = "Table I (top): ABC->D, GR-MG and its ablations"
+    paper = {k: v for k, v in PAPER.items() if k not in x.missing}
+    single = x.complete(tasks) if x.scale.resets else None
+    x.write_chains(title, x.complete(rows), paper, {"data": sizes}, tasks=single)
 
 
 if __name__ == "__main__":

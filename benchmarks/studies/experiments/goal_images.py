@@ -1,5 +1,6 @@
 """The paper's Table II on our benchmark: goal images generated with and without the progress
-sentence in the prompt, scored by MSE, PSNR and SSIM against the true frame N steps ahead.
+sentence in the prompt, scored by MSE, PSNR and SSIM against the true frame N steps ahead, on the
+full frame and on the region where the scene changes.
 
     MUJOCO_GL=egl python benchmarks/studies/experiments/goal_images.py --scale tiny [--seeds N] [--work DIR]
 
@@ -42,9 +43,10 @@ def main() -> None:
     paper = ", ".join(f"{k} PSNR {p:.2f} / SSIM {s:.3f}" for k, (p, s) in PAPER.items())
     reading = []
     for where, rows in (("held-out A-C", held), ("D", on_d)):
-        for metric in ("psnr", "ssim"):
-            values = {k: tables.mean_sd([tables.full_frame(e)[metric] for e in rows[k]])[0] for k in PAPER}
-            reading.append(f"{metric.upper()} on {where}: {tables.ordering(values, list(PAPER), digits=3)}")
+        for region, metric in (("full", "psnr"), ("full", "ssim"), ("changed", "psnr")):
+            values = {k: tables.mean_sd([e["generated"][region][metric] for e in rows[k]])[0] for k in PAPER}
+            what = f"{metric.upper()}{', changed region' if region == 'changed' else ''}"
+            reading.append(f"{what} on {where}: {tables.ordering(values, list(PAPER), digits=3)}")
         reading.append(f"Paired on {where}, {tables.paired(rows, *PAPER)}.")
         reading.append(f"Against the reference on {where}: {tables.versus_copy(rows)}")
     x.write(

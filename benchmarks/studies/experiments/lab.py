@@ -8,12 +8,24 @@ holding the command and its wall time. A step whose marker exists is reused, so 
 loses at most the step it was in, and the four scripts share what they have in common (the
 fully-annotated A-C data, the GR-MG goal generator, the GR-MG policy) when they use one work folder.
 A training run killed midway continues from its newest checkpoint with `--resume`.
+
+Several invocations may share a work folder at once (one per core: `--only SEED` runs one seed's
+steps): a step holds a lock on `<name>.lock` while it runs, so a second invocation that reaches the
+same step waits for it and then reuses it instead of running it twice.
+
+The `shipped` scale trains every model as the shipped default is trained
+(benchmarks/release/train_default.sh, whose flags ``POLICY_RECIPE``, ``LOCATOR_RECIPE`` and
+``GOALGEN_RECIPE`` repeat, a test keeping the two the same): the policy's data recipe, a trunk then
+its locator stage, a goal generator in three runs. Its seed 0 GR-MG is the shipped default itself
+(grmg/pretrained/default, trained by those commands at seed 0), so only the ablations and later seeds
+train.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import fcntl
 import hashlib
 import json
 import os
@@ -60,6 +72,8 @@ class Scale:
     chains: int  # CALVIN-style chains of 5 on D per agent
     goal_samples: int  # frames scored per goal-image evaluation
     device: str = "cpu"
+    recipe: bool = False  # the shipped default's data recipe and training runs (full_episodes unused)
+    resets: int = 0  # single tasks on D per task, agent and seed (`grmg eval --mode tasks`; 0: chains only)
 
 
 SCALES: dict[str, Scale] = {
@@ -67,12 +81,25 @@ SCALES: dict[str, Scale] = {
     "small": Scale("tiny", 64, 200, 30, 100, 30, 1500, 1500, 20, 200),
     "cpu": Scale("cpu", 128, 300, 60, 150, 40, None, None, 100, 200),
     "gpu": Scale("gpu", 128, 1000, 200, 500, 100, None, None, 100, 500, device="cuda"),
+    "shipped": Scale("cpu", 128, 0, 400, 600, 40, None, None, 20, 200, recipe=True, resets=10),
 }
 SCALE_HELP = (
     "presets: tiny (tiny models at 16 px, 300 steps, 10 chains: minutes on one core), small (tiny models, "
     "1500 steps, 20 chains), cpu (the cpu configs with their full training presets, 100 chains: hours), "
-    "gpu (the gpu configs and presets on cuda, more data)"
+    "gpu (the gpu configs and presets on cuda, more data), shipped (every model trained as the shipped "
+    "default is, on its data recipe; 20 chains and 10 resets per task on D: a day of two cores per seed)"
 )
+
+# The shipped default's training flags (benchmarks/release/train_default.sh: POLICY, LOCATOR, GOALGEN).
+POLICY_RECIPE = ["--set", "keypose_input=true", "--set", "w_keypose=0.1", "--set", "locator_size=128"]
+LOCATOR_RECIPE = ["--set", "locator_head=cells"]
+GOALGEN_RECIPE = [
+    *["--steps", "2000", "--warmup-steps", "50"],
+    *["--set", "sampler_timestep_share=1.0", "--set", "past_offset=3"],
+]
+GOALGEN_LRS = ("2e-4", "1e-4")  # its second and third goal generator runs, each from the one before
+RECIPE_SEED = 1000  # the data recipe's seed: at the shipped scale every seed trains on the shipped data
+SHIPPED = "default"  # what --policy and --goalgen name the shipped checkpoints by
 
 
 def parse_args(doc: str) -> argparse.Namespace:
@@ -86,10 +113,31 @@ def parse_args(doc: str) -> argparse.Namespace:
         help="where data, runs and evals go (git-ignored; reused by later runs; default ./experiments-work)",
     )
     p.add_argument("--workers", type=int, default=1, help="chain evaluation processes (default 1)")
+    p.add_argument(
+        "--only",
+        type=int,
+        metavar="SEED",
+        help="run only this seed's steps and write no table (another invocation on the same --work may run "
+        "another seed meanwhile); a run without --only then reuses them and writes the table",
+    )
+    p.add_argument(
+        "--table-only",
+        action="store_true",
+        help="run nothing: write the table from the steps already in --work (a row whose steps are not all "
+        "there yet is listed as not run yet)",
+    )
     args = p.parse_args()
+    if args.only is not None and args.table_only:
+        p.error("--only runs one seed's steps and --table-only runs none: give one of them")
     if args.seeds < 1 or args.workers < 1:
         p.error("--seeds and --workers must be at least 1")
+    if args.only is not None and not 0 <= args.only < args.seeds:
+        p.error(f"--only {args.only} is not one of the seeds 0..{args.seeds - 1}")
     return args
+
+
+class NotDone(SystemExit):
+    """A step that --table-only found missing from the work folder (uncaught, a one-line exit)."""
 
 
 def _key(argv: list[str]) -> str:
@@ -116,6 +164,11 @@ class Lab:
     def __init__(self, name: str, args: argparse.Namespace) -> None:
         self.name, self.scale_name, self.scale = name, args.scale, SCALES[args.scale]
         self.seeds, self.workers = list(range(args.seeds)), args.workers
+        self.only = getattr(args, "only", None)
+        if self.only is not None:
+            self.seeds = [self.only]
+        self.table_only = getattr(args, "table_only", False)
+        self.missing: dict[str, list[int]] = {}  # under --table-only: row -> seeds whose steps are not all done
         self.work = args.work.resolve()
         self.work.mkdir(parents=True, exist_ok=True)
         self.steps: list[dict] = []
@@ -123,18 +176,28 @@ class Lab:
 
     # -- running and caching -------------------------------------------------------------------
 
-    def _step(self, kind: str, label: str, out: Path, argv: list[str], resumable: bool = False) -> dict:
-        """Run `grmg <argv>` unless `out`'s marker says it ran; returns the marker."""
+    def _step(self, kind: str, label: str, out: Path, argv: list[str]) -> dict:
+        """Run `grmg <argv>` unless `out`'s marker says it ran; returns the marker. What an interrupted
+        step left is kept where the command continues from it: a training run's checkpoints (it
+        resumes) and a data folder's episodes (generation skips those already written)."""
         marker = out.with_name(out.name + ".done.json")
-        if marker.exists():
-            done = json.loads(marker.read_text())
-            self.steps.append({**done, "label": label, "reused": True, **final_loss(out)})
-            return done
-        resume = resumable and out.is_dir() and any(out.glob("checkpoints/step_*"))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out.with_name(out.name + ".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # waits while another invocation runs this step
+            if marker.exists():
+                done = json.loads(marker.read_text())
+                self.steps.append({**done, "label": label, "reused": True, **final_loss(out)})
+                return done
+            if self.table_only:
+                raise NotDone(f"[{self.name}] --table-only: step {label!r} is not in {self.work} yet")
+            return self._run(kind, label, out, argv, marker)
+
+    def _run(self, kind: str, label: str, out: Path, argv: list[str], marker: Path) -> dict:
+        pattern = {"train": "checkpoints/step_*", "data": "*.mcap"}.get(kind)
+        resume = bool(pattern) and out.is_dir() and any(out.glob(pattern))
         if out.exists() and not resume:
             shutil.rmtree(out) if out.is_dir() else out.unlink()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        cmd = [sys.executable, "-m", "grmg.cli", *argv, *(["--resume"] if resume else [])]
+        cmd = [sys.executable, "-m", "grmg.cli", *argv, *(["--resume"] if resume and kind == "train" else [])]
         print(f"[{self.name}] {label}: {' '.join(cmd[2:])}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         t0 = time.perf_counter()
@@ -162,8 +225,14 @@ class Lab:
 
     def data(self, part: str, seed: int) -> Path:
         """A generated recordings folder: `full` (A-C demos), `play` (no_text), `hand` (no_action),
-        or `test` (full demos on the held-out variant D). Parts and seeds get disjoint base seeds."""
+        or `test` (full demos on the held-out variant D). Parts and seeds get disjoint base seeds.
+        At the shipped scale `full` is the shipped policy's data recipe and `goalgen` the 300
+        demonstrations its goal generator's first run trains on: the shipped ones, for every seed."""
         s = self.scale
+        if part == "goalgen" or (part == "full" and s.recipe):
+            argv, out = self._recipe_data(part)
+            self._step("data", f"data {part} (the shipped default's)", out, [*argv, "--out", str(out)])
+            return out
         opts = {
             "full": ["--episodes", str(s.full_episodes)],
             "play": ["--episodes", str(s.play_episodes), "--play"],
@@ -175,6 +244,28 @@ class Lab:
         out = self._named("data", f"{part}-s{seed}", argv)
         self._step("data", f"data {part} seed {seed}", out, [*argv, "--out", str(out)])
         return out
+
+    def row(self, label: str, seed: int, build, *args):
+        """build(*args); under --table-only None where one of its steps is not done yet, the row then
+        being left out of the table and listed as not run yet (`complete` says which rows are)."""
+        try:
+            return build(*args)
+        except NotDone:
+            self.missing.setdefault(label, []).append(seed)
+            return None
+
+    def complete(self, rows: dict[str, list]) -> dict[str, list]:
+        """The rows with a result for every seed (those --table-only found all of)."""
+        return {k: v for k, v in rows.items() if k not in self.missing}
+
+    def _recipe_data(self, part: str) -> tuple[list[str], Path]:
+        """The command and folder of the shipped default's `full` or `goalgen` data."""
+        opts = ["--recipe", "policy"] if part == "full" else ["--episodes", "300"]
+        argv = ["data", "generate", *opts, "--seed", str(RECIPE_SEED), "--image-size", str(self.scale.image_size)]
+        return argv, self._named("data", f"{part}-shipped", argv)
+
+    def _is_recipe_data(self, data: Path) -> bool:
+        return self.scale.recipe and data == self._recipe_data("full")[1]
 
     def compose(self, label: str, sources: list[Path], fraction: float = 1.0) -> Path:
         """A folder of hard links to the episodes of `sources` (for `fraction` < 1 only the first
@@ -237,19 +328,37 @@ class Lab:
             *(["--steps", str(steps)] if steps else []),
         ]
 
-    def goalgen(self, data: Path, seed: int, progress: bool = True) -> Path:
-        argv = [
-            "train",
-            "goalgen",
-            "--data",
-            str(data),
-            *self._train_flags(self.scale.goalgen_steps, seed),
-            *([] if progress else ["--no-progress"]),
-        ]
-        out = self._named("runs", f"goalgen-{'progress' if progress else 'noprogress'}-s{seed}", argv)
-        what = f"{'with' if progress else 'w/o'} progress, on {data.name.rsplit('-', 1)[0]}"
-        self._step("train", f"goal generator ({what}) seed {seed}", out, [*argv, "--out", str(out)], resumable=True)
+    def _shipped(self, what: str, seed: int, data: Path, **variant: object) -> str | None:
+        """SHIPPED where the shipped default is this run (the shipped scale's seed 0, plain GR-MG on
+        the recipe's data: the commands that trained it), recorded as a step; None elsewhere."""
+        plain = {"progress": True, "stage": "finetune", "init": None, "fraction": 1.0, "text": True, "goal_image": True}
+        if not (seed == 0 and self._is_recipe_data(data) and all(plain[k] == v for k, v in variant.items())):
+            return None
+        label = f"{what} seed 0: the shipped default (grmg/pretrained/default; its model card gives the commands)"
+        self.steps.append({"kind": "shipped", "label": label, "command": [SHIPPED], "wall_s": 0.0, "reused": True})
+        return SHIPPED
+
+    def _train(self, label: str, name: str, argv: list[str]) -> Path:
+        out = self._named("runs", name, argv)
+        self._step("train", label, out, [*argv, "--out", str(out)])
         return out
+
+    def goalgen(self, data: Path, seed: int, progress: bool = True) -> Path | str:
+        """A goal generator trained on `data`; at the shipped scale the shipped default's three runs:
+        the preset on the 300 `goalgen` demonstrations (on `data` itself where `data` is not the
+        recipe's, so a smaller or mixed set stays the only data), then two of GOALGEN_RECIPE on `data`."""
+        what = f"{'with' if progress else 'w/o'} progress, on {data.name.rsplit('-', 1)[0]}"
+        if shipped := self._shipped(f"goal generator ({what})", seed, data, progress=progress):
+            return shipped
+        tag = "progress" if progress else "noprogress"
+        flags = [*self._train_flags(self.scale.goalgen_steps, seed), *([] if progress else ["--no-progress"])]
+        first = self.data("goalgen", seed) if self._is_recipe_data(data) else data
+        argv = ["train", "goalgen", "--data", str(first), *flags]
+        run = self._train(f"goal generator ({what}) seed {seed}", f"goalgen-{tag}-s{seed}", argv)
+        for i, lr in enumerate(GOALGEN_LRS if self.scale.recipe else (), start=2):
+            argv = ["train", "goalgen", "--data", str(data), *flags, *GOALGEN_RECIPE, "--lr", lr, "--init", str(run)]
+            run = self._train(f"goal generator ({what}), run {i} of 3, seed {seed}", f"goalgen-{tag}-{i}-s{seed}", argv)
+        return run
 
     def policy(
         self,
@@ -260,22 +369,9 @@ class Lab:
         fraction: float = 1.0,
         text: bool = True,
         goal_image: bool = True,
-    ) -> Path:
-        argv = [
-            "train",
-            "policy",
-            "--data",
-            str(data),
-            "--stage",
-            stage,
-            "--fraction",
-            str(fraction),
-            *self._train_flags(self.scale.policy_steps, seed),
-            *(["--init", str(init)] if init else []),
-            *([] if text else ["--no-text"]),
-            *([] if goal_image else ["--no-goal-image"]),
-        ]
-        out = self._named("runs", f"policy-{stage}-s{seed}", argv)
+    ) -> Path | str:
+        """A policy trained on `data`; at the shipped scale with the shipped default's keypose input,
+        then (but for a pretraining stage) its locator stage on it."""
         what = [
             stage,
             *([f"{fraction:.0%} of demos"] if fraction < 1 else []),
@@ -283,8 +379,35 @@ class Lab:
             *([] if text else ["no text"]),
             *([] if goal_image else ["no goal image"]),
         ]
-        self._step("train", f"policy ({', '.join(what)}) seed {seed}", out, [*argv, "--out", str(out)], resumable=True)
-        return out
+        variant = {"stage": stage, "init": init, "fraction": fraction, "text": text, "goal_image": goal_image}
+        if shipped := self._shipped(f"policy ({', '.join(what)})", seed, data, **variant):
+            return shipped
+
+        def argv(stage: str, init: Path | None, *recipe: str) -> list[str]:
+            return [
+                "train",
+                "policy",
+                "--data",
+                str(data),
+                "--stage",
+                stage,
+                "--fraction",
+                str(fraction),
+                *self._train_flags(self.scale.policy_steps, seed),
+                *(["--init", str(init)] if init else []),
+                *([] if text else ["--no-text"]),
+                *([] if goal_image else ["--no-goal-image"]),
+                *recipe,
+            ]
+
+        recipe = POLICY_RECIPE if self.scale.recipe else []
+        run = self._train(
+            f"policy ({', '.join(what)}) seed {seed}", f"policy-{stage}-s{seed}", argv(stage, init, *recipe)
+        )
+        if self.scale.recipe and stage != "pretrain":
+            label = f"policy ({', '.join(what)}), its locator stage, seed {seed}"
+            run = self._train(label, f"policy-locator-s{seed}", argv("locator", run, *recipe, *LOCATOR_RECIPE))
+        return run
 
     # -- evaluation ----------------------------------------------------------------------------
 
@@ -292,37 +415,47 @@ class Lab:
         self,
         agent: str,
         seed: int,
-        policy: Path | None = None,
-        goalgen: Path | None = None,
+        policy: Path | str | None = None,
+        goalgen: Path | str | None = None,
         instructions: Path | None = None,
         name: str = "",
     ) -> dict:
         """A chain evaluation on D (`name`: the agent's row, for the step table). Every agent of one
         seed runs the same chains (same chain seeds)."""
+        mode = ["--chains", str(self.scale.chains), "--seed", str(900_000 + 1_000_000 * seed)]
+        return self._eval("chains", mode, agent, seed, policy, goalgen, instructions, name)
+
+    def tasks(
+        self, agent: str, seed: int, policy: Path | str | None = None, goalgen: Path | str | None = None, name: str = ""
+    ) -> dict:
+        """Single tasks on D, `Scale.resets` per task: every agent of one seed on the same resets."""
+        mode = ["--mode", "tasks", "--resets", str(self.scale.resets), "--seed", str(800_000 + 1_000_000 * seed)]
+        return self._eval("tasks", mode, agent, seed, policy, goalgen, None, name)
+
+    def _eval(
+        self,
+        kind: str,
+        mode: list[str],
+        agent: str,
+        seed: int,
+        policy: Path | str | None,
+        goalgen: Path | str | None,
+        instructions: Path | None,
+        name: str,
+    ) -> dict:
+        """`grmg eval` of `agent` on D with the `mode` flags; the report without its per-chain or
+        per-attempt records."""
         s = self.scale
-        argv = [
-            "eval",
-            "--agent",
-            agent,
-            "--variant",
-            "D",
-            "--chains",
-            str(s.chains),
-            "--seed",
-            str(900_000 + 1_000_000 * seed),
-            "--workers",
-            str(self.workers),
-            "--quiet",
-        ]
+        argv = ["eval", "--agent", agent, "--variant", "D", *mode, "--workers", str(self.workers), "--quiet"]
         if agent == "grmg":
             argv += ["--policy", str(policy), "--image-size", str(s.image_size), "--device", s.device]
             argv += ["--goalgen", str(goalgen)] if goalgen else []
         argv += ["--instructions", str(instructions)] if instructions else []
-        out = self._named("evals", f"chains-{agent}-s{seed}", argv).with_suffix(".json")
+        out = self._named("evals", f"{kind}-{agent}-s{seed}", argv).with_suffix(".json")
         unseen = ", unseen instructions" if instructions else ""
-        self._step("eval", f"chains: {name or agent}{unseen}, seed {seed}", out, [*argv, "--out", str(out)])
+        self._step("eval", f"{kind}: {name or agent}{unseen}, seed {seed}", out, [*argv, "--out", str(out)])
         report = json.loads(out.read_text())
-        return {k: v for k, v in report.items() if k != "results"}
+        return {k: v for k, v in report.items() if k not in ("results", "attempts")}
 
     def bounds(self, seed: int) -> dict[str, dict]:
         """The scripted expert (ceiling) and the random agent (floor) on the chains every agent of
@@ -383,24 +516,51 @@ class Lab:
             "python": platform.python_version(),
         }
 
-    def reading(self, rows: dict[str, list[dict]], expected: list[str], whose: str = "the paper's order") -> str:
+    def reading(
+        self,
+        rows: dict[str, list[dict]],
+        expected: list[str],
+        whose: str = "the paper's order",
+        tasks: dict[str, list[dict]] | None = None,
+    ) -> str:
         """The paragraph under a chain table at this experiment's scale, seeds and chain count."""
-        return chain_reading(rows, expected, self.scale.chains, len(self.seeds), self.scale_name, whose)
+        return chain_reading(rows, expected, self.scale.chains, len(self.seeds), self.scale_name, whose, tasks)
 
     def write_chains(
-        self, title: str, rows: dict[str, list[dict]], paper: dict[str, float], data: dict, note: str = ""
+        self,
+        title: str,
+        rows: dict[str, list[dict]],
+        paper: dict[str, float],
+        data: dict,
+        note: str = "",
+        tasks: dict[str, list[dict]] | None = None,
     ) -> None:
-        """A chain experiment's report: the table with the paper's numbers, its reading, the settings."""
-        reading = self.reading(rows, list(paper))
+        """A chain experiment's report: the table with the paper's numbers (and `tasks`, the single
+        tasks on D, where the scale runs them), its reading, the settings."""
+        reading = self.reading(rows, list(paper), tasks=tasks)
         self.write(
             title,
-            [chain_table(rows, paper), "## Reading\n", reading, *([note] if note else [])],
-            {**data, "paper_avg_len": paper, "results": rows},
+            [chain_table(rows, paper, tasks=tasks), "## Reading\n", reading, *([note] if note else [])],
+            {**data, "paper_avg_len": paper, "results": rows, **({"tasks": tasks} if tasks is not None else {})},
         )
+
+    def budget(self) -> str:
+        """What each model's training is, for the settings line."""
+        s = self.scale
+        if s.recipe:
+            return (
+                "every model trained as the shipped default is (benchmarks/release/train_default.sh): the goal "
+                f"generator in three runs (its preset, then {GOALGEN_RECIPE[1]} steps at lr {GOALGEN_LRS[0]}, then "
+                f"at {GOALGEN_LRS[1]}), the policy's trunk at its preset, then its locator stage"
+            )
+        return f"goal generator {s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps"
 
     def write(self, title: str, sections: list[str], data: dict) -> None:
         """Print and save results/experiments/<name>.md and .json with the settings, every step's
-        command and wall time, and the total wall time of this invocation."""
+        command and wall time, and the total wall time of this invocation (nothing under --only)."""
+        if self.only is not None:
+            print(f"[{self.name}] seed {self.only}: every step done; without --only the table is written")
+            return
         wall = time.perf_counter() - self.started
         fresh = sum(st["wall_s"] for st in self.steps if not st["reused"])
         recorded = sum(st["wall_s"] for st in self.steps)
@@ -410,11 +570,20 @@ class Lab:
             *sections,
             "## Settings\n",
             f"Scale `{self.scale_name}`: {s.model} models, {s.image_size} px cameras, seeds {self.seeds}, "
-            f"{s.chains} chains of 5 on D per agent and seed, goal generator "
-            f"{s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps, "
-            f"{s.goal_samples} goal images per score. One torch thread per process (OMP_NUM_THREADS=1) "
-            "on 2 shared cores, one of them busy with another job.\n",
+            f"{s.chains} chains of 5 on D per agent and seed"
+            + (f", {s.resets} resets per task of single tasks on D" if s.resets else "")
+            + f", {self.budget()}, {s.goal_samples} goal images per score. One torch thread per process "
+            f"(OMP_NUM_THREADS=1) on {os.cpu_count()} shared cores, other jobs beside it.\n",
             *data_lines(data.get("data", {})),
+            *(
+                [
+                    "Not run yet (their steps are not all in the work folder): "
+                    + "; ".join(f"{k} (seed {', '.join(map(str, v))})" for k, v in self.missing.items())
+                    + ".\n"
+                ]
+                if self.missing
+                else []
+            ),
             f"Wall time: {recorded / 60:.1f} min of steps in all (this invocation {wall / 60:.1f} min, "
             f"{fresh / 60:.1f} min of it new; the rest reused from the work folder: an earlier run or another "
             "experiment's identical step, its time as first measured).\n",
@@ -439,5 +608,7 @@ class Lab:
         (RESULTS / f"{self.name}.md").write_text(text)
         walls = {"invocation": round(wall, 1), "new_steps": round(fresh, 1), "all_steps": round(recorded, 1)}
         payload = {"experiment": self.name, "settings": self.settings(), **data, "steps": self.steps, "wall_s": walls}
+        if self.missing:
+            payload["not_run_yet"] = self.missing
         # every path lies in the work folder: recorded from its name, not from this machine's layout
         (RESULTS / f"{self.name}.json").write_text(json.dumps(portable(payload, self.work), indent=1))

@@ -41,17 +41,38 @@ def chain_se(report: dict) -> float:
     return math.sqrt(var / n)
 
 
-def chain_rows(rows: dict[str, list[dict]], paper: dict[str, float | None]) -> list[list[str]]:
+def task_cell(reports: list[dict]) -> str:
+    """Mean single-task success over seeds, ± the sd over seeds (for one seed the binomial standard
+    error over its attempts)."""
+    rates = [r["mean_task_success"] for r in reports]
+    m, sd = mean_sd(rates)
+    if len(reports) == 1:
+        attempts = sum(v["attempts"] for v in reports[0]["per_task"].values())
+        sd = math.sqrt(m * (1 - m) / attempts) if attempts else 0.0
+    return f"{100 * m:.1f}% ± {100 * sd:.1f}"
+
+
+def chain_rows(
+    rows: dict[str, list[dict]], paper: dict[str, float | None], tasks: dict[str, list[dict]] | None = None
+) -> list[list[str]]:
     """One table row per agent: success of 1..5 in a row (mean over seeds), average length (mean,
-    and over seeds the sd, or for one seed the standard error over chains), and the paper's number."""
+    and over seeds the sd, or for one seed the standard error over chains), with `tasks` the mean
+    single-task success, and the paper's number."""
     out = []
     for label, reports in rows.items():
         rates = [statistics.fmean(r["success_rates"][i] for r in reports) for i in range(5)]
         m, sd = mean_sd([r["avg_len"] for r in reports])
         spread = sd if len(reports) > 1 else chain_se(reports[0])
         ref = paper.get(label)
+        single = [task_cell(tasks[label]) if tasks.get(label) else ""] if tasks is not None else []
         out.append(
-            [label, *[f"{100 * x:.0f}%" for x in rates], f"{m:.2f} ± {spread:.2f}", "" if ref is None else f"{ref:.2f}"]
+            [
+                label,
+                *[f"{100 * x:.0f}%" for x in rates],
+                f"{m:.2f} ± {spread:.2f}",
+                *single,
+                "" if ref is None else f"{ref:.2f}",
+            ]
         )
     return out
 
@@ -59,9 +80,44 @@ def chain_rows(rows: dict[str, list[dict]], paper: dict[str, float | None]) -> l
 CHAIN_HEADERS = ["agent", "1", "2", "3", "4", "5", "avg len", "paper"]
 
 
-def chain_table(rows: dict[str, list[dict]], paper: dict[str, float | None], where: str = "on D") -> str:
+def chain_table(
+    rows: dict[str, list[dict]],
+    paper: dict[str, float | None],
+    where: str = "on D",
+    tasks: dict[str, list[dict]] | None = None,
+) -> str:
     title = f"Chains of 5 {where} (success of 1..5 in a row, average length)"
-    return markdown_table(title, CHAIN_HEADERS, chain_rows(rows, paper)).replace("# ", "## ", 1)
+    headers = CHAIN_HEADERS if tasks is None else [*CHAIN_HEADERS[:-1], "single tasks on D", CHAIN_HEADERS[-1]]
+    return markdown_table(title, headers, chain_rows(rows, paper, tasks)).replace("# ", "## ", 1)
+
+
+def versus_first(rows: dict[str, list[dict]], expected: list[str], tasks: dict[str, list[dict]] | None = None) -> str:
+    """The first of `expected` (GR-MG) against each other one: the gap in mean average length and
+    whether it exceeds the seeds' spread (the larger sd over seeds of the two rows; for one seed, of
+    the chains), with the paired per-seed differences, and the same for single-task success."""
+    first, parts = expected[0], []
+    for other in expected[1:]:
+        gaps = [a["avg_len"] - b["avg_len"] for a, b in zip(rows[first], rows[other], strict=True)]
+        if len(gaps) > 1:
+            spread = max(mean_sd([r["avg_len"] for r in rows[k]])[1] for k in (first, other))
+            what = "the seeds' spread"
+        else:
+            spread, what = max(chain_se(rows[k][0]) for k in (first, other)), "one standard error of the chains"
+        gap = statistics.fmean(gaps)
+        verdict = "more" if abs(gap) > spread else "less"
+        text = (
+            f"{first} minus {other}: {gap:+.2f} in average length (per seed {', '.join(f'{g:+.2f}' for g in gaps)}), "
+            f"{verdict} than {what} ({spread:.2f})"
+        )
+        if tasks and tasks.get(first) and tasks.get(other):
+            points = [
+                100 * (a["mean_task_success"] - b["mean_task_success"])
+                for a, b in zip(tasks[first], tasks[other], strict=True)
+            ]
+            text += f"; {statistics.fmean(points):+.1f} points of single-task success (per seed "
+            text += ", ".join(f"{p:+.1f}" for p in points) + ")"
+        parts.append(text)
+    return "; ".join(parts) + "."
 
 
 MODEL_PX = {"tiny": 16, "cpu": 64, "gpu": 128}  # the goal generator configs' image sizes
@@ -78,17 +134,30 @@ def full_frame(report: dict) -> dict:
     return report["generated"]["full"]
 
 
-# The full frame's scores; PSNR of the mean MSE, so a frame where nothing moved cannot inflate it.
-GOAL_HEADERS = ["goal generator", "MSE (full frame)", "PSNR of the mean MSE (dB)", "SSIM"]
+# PSNR of the mean MSE, so a frame where nothing moved cannot inflate it. The changed region: the pixels
+# where the true goal differs from the current frame (`grmg eval --goal-images` says how it is drawn).
+GOAL_HEADERS = [
+    "goal generator",
+    "MSE (full frame)",
+    "PSNR of the mean MSE (dB)",
+    "SSIM",
+    "PSNR, changed region (dB)",
+    "SSIM, changed region",
+]
 
 
 def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
-    """MSE, PSNR and SSIM, each the mean ± sd over seeds (the value alone for one seed)."""
+    """MSE, PSNR and SSIM of the full frame, then PSNR and SSIM of the changed region (blank in a
+    report without it), each the mean ± sd over seeds (the value alone for one seed)."""
     out = []
     for label, evals in rows.items():
         cells = []
-        for metric, fmt in (("mse", "{:.1f}"), ("psnr", "{:.2f}"), ("ssim", "{:.3f}")):
-            m, sd = mean_sd([full_frame(e)[metric] for e in evals])
+        metrics = [("full", "mse", "{:.1f}"), ("full", "psnr", "{:.2f}"), ("full", "ssim", "{:.3f}")]
+        for region, metric, fmt in [*metrics, ("changed", "psnr", "{:.2f}"), ("changed", "ssim", "{:.3f}")]:
+            if not all(region in e["generated"] for e in evals):
+                cells.append("")
+                continue
+            m, sd = mean_sd([e["generated"][region][metric] for e in evals])
             cells.append(f"{fmt.format(m)} ± {fmt.format(sd)}" if len(evals) > 1 else fmt.format(m))
         out.append([label, *cells])
     return out
@@ -153,6 +222,9 @@ LIMITS = {
     "still two orders of magnitude less data than CALVIN and no pretrained image weights.",
     "gpu": "The `gpu` configurations (128 px) with their presets; still far less data than CALVIN and no "
     "pretrained image weights.",
+    "shipped": "Every model is trained as the shipped default is (the `cpu` configurations, ~2,400 demonstrations "
+    "of A-C, a frozen ImageNet EfficientNet-Lite0 under the policy, no pretrained goal generator weights): about "
+    "a tenth of CALVIN's annotated data and none of its play, 20 chains per seed where the paper runs 1000.",
 }
 
 
@@ -174,9 +246,11 @@ def chain_reading(
     seeds: int,
     scale: str,
     whose: str = "the paper's order",
+    tasks: dict[str, list[dict]] | None = None,
 ) -> str:
-    """The paragraph under a chain table: the order against the paper's, how big chance is, the bounds;
-    `chains` per agent and seed, `seeds` seeds, `scale` the preset's name."""
+    """The paragraph under a chain table: the order against the paper's, how big chance is, the
+    first agent's gap to each other one, the bounds; `chains` per agent and seed, `seeds` seeds,
+    `scale` the preset's name, `tasks` the single-task reports where there are some."""
     means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
     se = max(chain_se(r) for k in expected for r in rows[k])
     n = chains * seeds
@@ -203,6 +277,7 @@ def chain_reading(
             if se
             else "."
         )
+        + f" {versus_first(rows, expected, tasks)}"
         + " On the same chains the scripted expert reaches "
         f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n\n"
         f"What limits it: {LIMITS[scale]} Chain success at the random floor says how small the run "
