@@ -210,3 +210,13 @@ def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_pat
         in (tmp_path / "results" / "probe.md").read_text()
     )
     assert json.loads((tmp_path / "results" / "probe.json").read_text())["not_run_yet"] == {"GR-MG": [0]}
+
+
+def test_unseen_phrasings_are_compared_with_the_training_ones_per_seed(reports) -> None:
+    seen = {"GR-MG": [reports["hurried expert"], reports["hurried expert"]]}
+    worse = {**reports["hurried expert"], "avg_len": reports["hurried expert"]["avg_len"] - 0.5}
+    unseen = {"GR-MG": [reports["hurried expert"], worse]}
+    m = reports["hurried expert"]["avg_len"]
+    assert tables.unseen_cost(seen, unseen, ["GR-MG"]) == (
+        f"GR-MG {m - 0.25:.2f} against {m:.2f} (-0.25; per seed +0.00, -0.50)."
+    )

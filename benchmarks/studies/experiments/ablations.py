@@ -14,10 +14,11 @@ the fully-annotated data (`grmg train policy --stage finetune`, plain, `--no-tex
 
 plus blind replay of a demonstration, the scripted expert (ceiling) and the random agent (floor) on
 the same chains. Where the scale has single tasks (`shipped`: 10 resets per task), every agent also
-runs `grmg eval --mode tasks` on D. Each agent is evaluated as soon as its models exist (GR-MG and
-the agents without models first), so a run stopped midway has its first rows; --table-only writes
-them. Writes benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (see
-lab.py).
+runs `grmg eval --mode tasks` on D. Every learnt agent runs the chains again with the phrasings of
+unseen_instructions.json, which no training episode uses (`grmg eval --instructions`). Each agent is
+evaluated as soon as its models exist (GR-MG and the agents without models first), so a run stopped
+midway has its first rows; --table-only writes them. Writes
+benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (see lab.py).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ REPLAY = "blind replay of a demonstration"
 FIXED = {REPLAY: "replay", tables.CEILING: "expert", tables.FLOOR: "random"}  # agents without models
 # The evaluation order: GR-MG and the agents without models first, then the cheapest ablation to train
 ORDER = ["GR-MG", *FIXED, "w/o goal image", "w/o text", "w/o progress"]
+PARTS = ("chains", "tasks", "unseen")  # what `evaluate` gives per row
 
 
 def models(x: lab.Lab, label: str, full, seed: int) -> tuple:
@@ -41,29 +43,45 @@ def models(x: lab.Lab, label: str, full, seed: int) -> tuple:
     return "grmg", policy, goalgen
 
 
-def evaluate(x: lab.Lab, label: str, full, seed: int) -> tuple[dict, dict | None]:
-    """A row's chains on D, and its single tasks on D where the scale has them."""
+def evaluate(x: lab.Lab, label: str, full, seed: int) -> dict[str, dict | None]:
+    """A row's chains on D; its single tasks on D where the scale has them; for a learnt agent its
+    chains on D with unseen_instructions.json's phrasings."""
     agent, policy, goalgen = models(x, label, full, seed)
-    chains = x.chains(agent, seed, policy, goalgen, name=label)
-    return chains, x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None
+    return {
+        "chains": x.chains(agent, seed, policy, goalgen, name=label),
+        "tasks": x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None,
+        "unseen": x.chains(agent, seed, policy, goalgen, lab.UNSEEN, name=label) if label in PAPER else None,
+    }
 
 
 def main() -> None:
     x = lab.Lab("ablations", lab.parse_args(__doc__))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, *FIXED]}  # the table's order
-    tasks: dict[str, list[dict]] = {k: [] for k in rows}
+    results: dict[str, dict[str, list[dict]]] = {part: {k: [] for k in [*PAPER, *FIXED]} for part in PARTS}
     sizes = {}
     for seed in x.seeds:
         full = x.data("full", seed)
         sizes[seed] = {"train (A-C)": x.sizes(full)}
         for label in ORDER:
             if done := x.row(label, seed, evaluate, x, label, full, seed):
-                rows[label].append(done[0])
-                tasks[label].append(done[1])
-    title = "Table I (top): ABC->D, GR-MG and its ablations"
-    paper = {k: v for k, v in PAPER.items() if k not in x.missing}
-    single = x.complete(tasks) if x.scale.resets else None
-    x.write_chains(title, x.complete(rows), paper, {"data": sizes}, tasks=single)
+                for part, report in done.items():
+                    if report is not None:
+                        results[part][label].append(report)
+    rows, tasks = x.complete(results["chains"]), x.complete(results["tasks"]) if x.scale.resets else None
+    learnt = [k for k in PAPER if k in rows]
+    unseen = {**{k: results["unseen"][k] for k in learnt}, **{k: rows[k] for k in FIXED if k in rows}}
+    words = (
+        tables.chain_table(unseen, {}, where="on D, unseen instructions (unseen_instructions.json)"),
+        x.reading(unseen, learnt),
+        f"Against the training phrasings: {tables.unseen_cost(rows, unseen, learnt)}\n",
+    )
+    x.write_chains(
+        "Table I (top): ABC->D, GR-MG and its ablations",
+        rows,
+        {k: PAPER[k] for k in learnt},
+        {"data": sizes, "unseen_instructions": results["unseen"]},
+        note="\n".join(words) if learnt else "",
+        tasks=tasks,
+    )
 
 
 if __name__ == "__main__":

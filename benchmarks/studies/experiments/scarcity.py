@@ -1,19 +1,24 @@
 """The paper's Table I (bottom) on our benchmark: GR-MG with 10% of the fully-annotated data, with
-and without pretraining the policy on unlabelled (`no_text`) play data.
+and without the partially-annotated data.
 
     MUJOCO_GL=egl python benchmarks/studies/experiments/scarcity.py --scale tiny [--seeds N] [--work DIR]
 
-Per seed: expert demonstrations of A-C and unlabelled play episodes (`grmg data generate`, `--play`);
-one goal generator trained on the same 10% of the demonstrations the policies see (the first 10% of
-each task's episodes, the selection `--fraction 0.1` makes, as a folder of hard links); then
+Per seed: expert demonstrations of A-C, unlabelled play episodes (`grmg data generate --play`) and
+hand-embodiment no_action episodes (`--embodiment hand`, the stand-in for videos without actions);
+the first 10% of each task's demonstrations (the selection `--fraction 0.1` makes, as a folder of
+hard links); then
 
-  GR-MG, 10% + play pretraining   `grmg train policy --stage pretrain` on the play data, then
-                                  `--stage finetune --init PRE --fraction 0.1`
-  GR-MG, 10%, no pretraining      `--stage finetune --fraction 0.1` from scratch ("w/o part. ann. data")
-  GR-MG, 100% (reference)         the ablations experiment's GR-MG (shared when --work is shared)
+  GR-MG, 10% + partial data   the goal generator on the 10% plus the hand episodes; the policy
+                              pretrained on the play data (`--stage pretrain`), then finetuned on
+                              the 10% (`--stage finetune --init PRE --fraction 0.1`)
+  GR-MG, 10%, no partial data the goal generator on the 10%; the policy finetuned on the 10% from
+                              scratch (the paper's "w/o part. ann. data", here without either kind)
+  GR-MG, 100% (reference)     the ablations experiment's GR-MG (shared when --work is shared)
 
-each on chains of 5 on D, with the scripted expert (ceiling) and the random agent (floor) on the same
-chains. Writes benchmarks/results/experiments/scarcity.{json,md}.
+each on chains of 5 on D (and single tasks on D where the scale has them), with the scripted expert
+(ceiling) and the random agent (floor) on the same chains. The paper's own ablation leaves the goal
+generator as it is and takes only the play data away from the policy; this one takes both kinds of
+partial data away. Writes benchmarks/results/experiments/scarcity.{json,md}.
 """
 
 from __future__ import annotations
@@ -21,40 +26,61 @@ from __future__ import annotations
 import lab
 import tables
 
-WITH, WITHOUT, FULL = "GR-MG, 10% + play pretraining", "GR-MG, 10%, no pretraining", "GR-MG, 100% (reference)"
+WITH, WITHOUT, FULL = "GR-MG, 10% + partial data", "GR-MG, 10%, no partial data", "GR-MG, 100% (reference)"
 PAPER = {FULL: 4.04, WITH: 3.11, WITHOUT: 2.33}  # the paper's order, best first
+BOUNDS = {tables.CEILING: "expert", tables.FLOOR: "random"}
+
+
+def models(x: lab.Lab, label: str, seed: int) -> tuple:
+    """(agent, policy, goal generator) of a row, trained or found in the work folder when its turn comes."""
+    if label in BOUNDS:
+        return BOUNDS[label], None, None
+    full = x.data("full", seed)
+    if label == FULL:
+        return "grmg", x.policy(full, seed), x.goalgen(full, seed)
+    tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
+    if label == WITHOUT:
+        return "grmg", x.policy(full, seed, fraction=0.1), x.goalgen(tenth, seed)
+    pretrained = x.policy(x.data("play", seed), seed, stage="pretrain")
+    with_hand = x.compose(f"full10+hand-s{seed}", [tenth, x.data("hand", seed)])
+    return "grmg", x.policy(full, seed, init=pretrained, fraction=0.1), x.goalgen(with_hand, seed)
+
+
+def evaluate(x: lab.Lab, label: str, seed: int) -> tuple[dict, dict | None, float | None]:
+    """A row's chains on D, single tasks on D where the scale has them, and its policy's last loss."""
+    agent, policy, goalgen = models(x, label, seed)
+    chains = x.chains(agent, seed, policy, goalgen, name=label)
+    tasks = x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None
+    return chains, tasks, lab.final_loss(policy).get("final_loss") if policy and policy != lab.SHIPPED else None
 
 
 def main() -> None:
     x = lab.Lab("scarcity", lab.parse_args(__doc__))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, tables.CEILING, tables.FLOOR]}
-    sizes = {}
+    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, *BOUNDS]}
+    tasks: dict[str, list[dict]] = {k: [] for k in rows}
     losses: dict[str, list[float | None]] = {k: [] for k in PAPER}
+    sizes = {}
     for seed in x.seeds:
-        full, play = x.data("full", seed), x.data("play", seed)
+        full, play, hand = x.data("full", seed), x.data("play", seed), x.data("hand", seed)
         tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
         sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
-        goalgen = x.goalgen(tenth, seed)
-        pretrained = x.policy(play, seed, stage="pretrain")
-        agents = {
-            WITH: (x.policy(full, seed, init=pretrained, fraction=0.1), goalgen),
-            WITHOUT: (x.policy(full, seed, fraction=0.1), goalgen),
-            FULL: (x.policy(full, seed), x.goalgen(full, seed)),
-        }
-        for label, (pol, gen) in agents.items():
-            rows[label].append(x.chains("grmg", seed, pol, gen, name=label))
-            losses[label].append(lab.final_loss(pol).get("final_loss"))
-        for label, report in x.bounds(seed).items():
-            rows[label].append(report)
-    title = "Table I (bottom): 10% of the fully-annotated data, with and without play pretraining"
-    fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items())
+        sizes[seed]["hand"] = x.sizes(hand)
+        for label in [WITHOUT, WITH, *BOUNDS, FULL]:  # the cheapest first
+            if done := x.row(label, seed, evaluate, x, label, seed):
+                rows[label].append(done[0])
+                tasks[label].append(done[1])
+                if label in losses:
+                    losses[label].append(done[2])
+    title = "Table I (bottom): 10% of the fully-annotated data, with and without the partially-annotated data"
+    fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items() if k not in x.missing)
     x.write_chains(
         title,
-        rows,
-        PAPER,
+        x.complete(rows),
+        {k: v for k, v in PAPER.items() if k not in x.missing},
         {"data": sizes, "final_policy_loss": losses},
         note=f"Last logged training loss of each policy per seed (its fit to its own training data, "
-        f"not a held-out score; lower is better): {fit}.\n",
+        f"not a held-out score; lower is better; none for the shipped default): {fit}.\n",
+        tasks=x.complete(tasks) if x.scale.resets else None,
     )
 
 

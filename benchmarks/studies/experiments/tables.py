@@ -239,6 +239,17 @@ def _solved(reports: list[dict]) -> dict[str, tuple[int, int]]:
     return {task: (s, a) for task, (s, a) in total.items() if s}
 
 
+def unseen_cost(seen: dict[str, list[dict]], unseen: dict[str, list[dict]], labels: list[str]) -> str:
+    """Each agent's average length with unseen phrasings against the training ones, paired per seed."""
+    parts = []
+    for k in labels:
+        gaps = [u["avg_len"] - s["avg_len"] for s, u in zip(seen[k], unseen[k], strict=True)]
+        means = statistics.fmean(r["avg_len"] for r in unseen[k]), statistics.fmean(r["avg_len"] for r in seen[k])
+        per_seed = ", ".join(f"{g:+.2f}" for g in gaps)
+        parts.append(f"{k} {means[0]:.2f} against {means[1]:.2f} ({statistics.fmean(gaps):+.2f}; per seed {per_seed})")
+    return "; ".join(parts) + "."
+
+
 def chain_reading(
     rows: dict[str, list[dict]],
     expected: list[str],
