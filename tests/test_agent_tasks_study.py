@@ -42,3 +42,34 @@ def test_a_report_of_other_seeds_is_refused_not_reused(tmp_path: Path) -> None:
     assert "expert_tasks_A.json holds the report of another command" in other.stderr
     report = json.loads((work / "expert_tasks_A.json").read_text())
     assert [a["seed"] for a in report["attempts"]] == [0]  # the first report, left as it was
+
+
+def test_two_rows_are_compared_attempt_by_attempt_on_the_same_resets() -> None:
+    sys.path.insert(0, str(STUDY.parent))
+    import agent_tasks
+
+    from grmg.agents.baselines import RandomAgent
+    from grmg.evaluation.tasks import evaluate_tasks
+    from grmg.sim.env import EnvConfig
+    from grmg.sim.expert import ExpertAgent
+
+    env = EnvConfig(variant="A", image_size=64, render=False)
+    names = ["turn_on_light", "lift_red_block"]
+
+    def report(make_agent, max_steps: int) -> dict:
+        run = evaluate_tasks(
+            make_agent, resets=3, seed=2, tasks=names, max_steps=max_steps, env_config=env, progress=False
+        )
+        return run.to_json()
+
+    expert, rushed = report(ExpertAgent, 150), report(RandomAgent, 30)
+    d = agent_tasks.paired(expert, rushed)
+    wins = [{(a["task"], a["seed"]): a["success"] for a in r["attempts"]} for r in (expert, rushed)]
+    assert d["only_a"] == sum(wins[0][k] and not wins[1][k] for k in wins[0])
+    assert d["only_b"] == sum(wins[1][k] and not wins[0][k] for k in wins[0])
+    assert d["points"] == 100 * (d["only_a"] - d["only_b"]) / 6
+    low, high = d["interval"]
+    assert low <= d["points"] <= high and agent_tasks.paired(expert, rushed)["interval"] == (low, high)  # seeded
+    assert agent_tasks.paired(agent_tasks.summary(expert), rushed) is None  # no per-attempt records
+    table = "\n".join(agent_tasks.paired_lines({"grmg": {"tasks_A": expert}, "copy": {"tasks_A": rushed}}, ["A"]))
+    assert f"| copy | A | {d['points']:+.1f} | {d['only_a']} | {d['only_b']} |" in table
