@@ -68,10 +68,11 @@ def main() -> None:
                         results[part][label].append(report)
     rows, tasks = x.complete(results["chains"]), x.complete(results["tasks"]) if x.scale.resets else None
     learnt = [k for k in PAPER if k in rows]
+    # the agents without models never read the instruction (replay picks its demonstration by the task)
     unseen = {**{k: results["unseen"][k] for k in learnt}, **{k: rows[k] for k in FIXED if k in rows}}
     words = (
         tables.chain_table(unseen, {}, where="on D, unseen instructions (unseen_instructions.json)"),
-        x.reading(unseen, learnt),
+        x.reading(unseen, learnt, limits=False),
         f"Against the training phrasings: {tables.unseen_cost(rows, unseen, learnt)}\n",
     )
     x.write_chains(

@@ -181,16 +181,21 @@ class Lab:
         step left is kept where the command continues from it: a training run's checkpoints (it
         resumes) and a data folder's episodes (generation skips those already written)."""
         marker = out.with_name(out.name + ".done.json")
+        if self.table_only:  # never waits: a step another invocation is running is not done yet
+            if not marker.exists():
+                raise NotDone(f"[{self.name}] --table-only: step {label!r} is not in {self.work} yet")
+            return self._reuse(label, out, marker)
         out.parent.mkdir(parents=True, exist_ok=True)
         with open(out.with_name(out.name + ".lock"), "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # waits while another invocation runs this step
             if marker.exists():
-                done = json.loads(marker.read_text())
-                self.steps.append({**done, "label": label, "reused": True, **final_loss(out)})
-                return done
-            if self.table_only:
-                raise NotDone(f"[{self.name}] --table-only: step {label!r} is not in {self.work} yet")
+                return self._reuse(label, out, marker)
             return self._run(kind, label, out, argv, marker)
+
+    def _reuse(self, label: str, out: Path, marker: Path) -> dict:
+        done = json.loads(marker.read_text())
+        self.steps.append({**done, "label": label, "reused": True, **final_loss(out)})
+        return done
 
     def _run(self, kind: str, label: str, out: Path, argv: list[str], marker: Path) -> dict:
         pattern = {"train": "checkpoints/step_*", "data": "*.mcap"}.get(kind)
@@ -335,7 +340,8 @@ class Lab:
         if not (seed == 0 and self._is_recipe_data(data) and all(plain[k] == v for k, v in variant.items())):
             return None
         label = f"{what} seed 0: the shipped default (grmg/pretrained/default; its model card gives the commands)"
-        self.steps.append({"kind": "shipped", "label": label, "command": [SHIPPED], "wall_s": 0.0, "reused": True})
+        if all(st["label"] != label for st in self.steps):  # once, however many rows use it
+            self.steps.append({"kind": "shipped", "label": label, "command": [SHIPPED], "wall_s": 0.0, "reused": True})
         return SHIPPED
 
     def _train(self, label: str, name: str, argv: list[str]) -> Path:
@@ -522,9 +528,11 @@ class Lab:
         expected: list[str],
         whose: str = "the paper's order",
         tasks: dict[str, list[dict]] | None = None,
+        limits: bool = True,
     ) -> str:
         """The paragraph under a chain table at this experiment's scale, seeds and chain count."""
-        return chain_reading(rows, expected, self.scale.chains, len(self.seeds), self.scale_name, whose, tasks)
+        n = self.scale.chains
+        return chain_reading(rows, expected, n, len(self.seeds), self.scale_name, whose, tasks, limits)
 
     def write_chains(
         self,

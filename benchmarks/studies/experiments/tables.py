@@ -258,17 +258,19 @@ def chain_reading(
     scale: str,
     whose: str = "the paper's order",
     tasks: dict[str, list[dict]] | None = None,
+    limits: bool = True,
 ) -> str:
     """The paragraph under a chain table: the order against the paper's, how big chance is, the
-    first agent's gap to each other one, the bounds; `chains` per agent and seed, `seeds` seeds,
-    `scale` the preset's name, `tasks` the single-task reports where there are some."""
+    first agent's gap to each other one, the bounds and (`limits`) what limits the scale; `chains`
+    per agent and seed, `seeds` seeds, `scale` the preset's name, `tasks` the single-task reports
+    where there are some."""
     means = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in expected}
     se = max(chain_se(r) for k in expected for r in rows[k])
     n = chains * seeds
     solved = "; ".join(
-        f"{k}: " + ", ".join(f"{task} {s}/{a}" for task, (s, a) in sorted(tasks.items()))
+        f"{k}: " + ", ".join(f"{task} {s}/{a}" for task, (s, a) in sorted(done.items()))
         for k in expected
-        if (tasks := _solved(rows[k]))
+        if (done := _solved(rows[k]))
     )
     solved = f" Subtasks the learnt agents solved (successes/attempts over all seeds): {solved}." if solved else ""
     none = (
@@ -288,9 +290,13 @@ def chain_reading(
             if se
             else "."
         )
-        + f" {versus_first(rows, expected, tasks)}"
+        + (f" {versus_first(rows, expected, tasks)}" if len(expected) > 1 else "")
         + " On the same chains the scripted expert reaches "
-        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n\n"
-        f"What limits it: {LIMITS[scale]} Chain success at the random floor says how small the run "
-        "is, not which variant of the method is better.\n"
+        f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n"
+        + (
+            f"\nWhat limits it: {LIMITS[scale]} Chain success at the random floor says how small the run "
+            "is, not which variant of the method is better.\n"
+            if limits
+            else ""
+        )
     )
