@@ -44,14 +44,13 @@ def models(x: lab.Lab, label: str, full, seed: int) -> tuple:
 
 
 def evaluate(x: lab.Lab, label: str, full, seed: int) -> dict[str, dict | None]:
-    """A row's chains on D; its single tasks on D where the scale has them; for a learnt agent its
-    chains on D with unseen_instructions.json's phrasings."""
+    """A row's chains on D; for a learnt agent its chains on D with unseen_instructions.json's
+    phrasings; its single tasks on D where the scale has them (the longest, last)."""
     agent, policy, goalgen = models(x, label, full, seed)
-    return {
-        "chains": x.chains(agent, seed, policy, goalgen, name=label),
-        "tasks": x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None,
-        "unseen": x.chains(agent, seed, policy, goalgen, lab.UNSEEN, name=label) if label in PAPER else None,
-    }
+    chains = x.chains(agent, seed, policy, goalgen, name=label)
+    unseen = x.chains(agent, seed, policy, goalgen, lab.UNSEEN, name=label) if label in PAPER else None
+    tasks = x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None
+    return {"chains": chains, "tasks": tasks, "unseen": unseen}
 
 
 def main() -> None:
