@@ -47,22 +47,14 @@ def test_a_report_of_other_seeds_is_refused_not_reused(tmp_path: Path) -> None:
 def test_two_rows_are_compared_attempt_by_attempt_on_the_same_resets() -> None:
     sys.path.insert(0, str(STUDY.parent))
     import agent_tasks
+    from _task_reports import task_report
 
     from grmg.agents.baselines import RandomAgent
-    from grmg.evaluation.tasks import evaluate_tasks
-    from grmg.sim.env import EnvConfig
     from grmg.sim.expert import ExpertAgent
 
-    env = EnvConfig(variant="A", image_size=64, render=False)
     names = ["turn_on_light", "lift_red_block"]
-
-    def report(make_agent, max_steps: int) -> dict:
-        run = evaluate_tasks(
-            make_agent, resets=3, seed=2, tasks=names, max_steps=max_steps, env_config=env, progress=False
-        )
-        return run.to_json()
-
-    expert, rushed = report(ExpertAgent, 150), report(RandomAgent, 30)
+    expert = task_report(ExpertAgent, "A", names, resets=3, seed=2, max_steps=150)
+    rushed = task_report(RandomAgent, "A", names, resets=3, seed=2, max_steps=30)
     d = agent_tasks.paired(expert, rushed)
     wins = [{(a["task"], a["seed"]): a["success"] for a in r["attempts"]} for r in (expert, rushed)]
     assert d["only_a"] == sum(wins[0][k] and not wins[1][k] for k in wins[0])

@@ -16,10 +16,10 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "experiments"))
 import lab
 import tables
+from _task_reports import task_report
 
 from grmg.agents.baselines import RandomAgent
 from grmg.evaluation.chains import evaluate
-from grmg.evaluation.tasks import evaluate_tasks
 from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
 
@@ -87,16 +87,11 @@ def test_write_saves_markdown_and_json_with_settings_and_steps(reports, tmp_path
 @pytest.fixture(scope="module")
 def task_reports() -> dict[str, dict]:
     """Single-task reports of a hurried expert (some tasks done, some out of time) and the random agent."""
-    env = EnvConfig(variant="D", image_size=64, render=False)
     names = ["open_drawer", "lift_red_block"]
-
-    def run(make_agent, max_steps: int) -> dict:
-        report = evaluate_tasks(
-            make_agent, resets=2, seed=5, tasks=names, max_steps=max_steps, env_config=env, progress=False
-        )
-        return report.to_json()
-
-    return {"hurried expert": run(ExpertAgent, 25), "random": run(RandomAgent, 10)}
+    return {
+        "hurried expert": task_report(ExpertAgent, "D", names, resets=2, seed=5, max_steps=25),
+        "random": task_report(RandomAgent, "D", names, resets=2, seed=5, max_steps=10),
+    }
 
 
 def test_the_first_agent_is_compared_with_each_other_by_its_gap_and_spread(reports, task_reports) -> None:
