@@ -215,3 +215,33 @@ def test_unseen_phrasings_are_compared_with_the_training_ones_per_seed(reports) 
     assert tables.unseen_cost(seen, unseen, ["GR-MG"]) == (
         f"GR-MG {m - 0.25:.2f} against {m:.2f} (-0.25; per seed +0.00, -0.50)."
     )
+
+
+def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+
+    def args(work: str, **flags: bool) -> argparse.Namespace:
+        return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, **flags)
+
+    first = lab.Lab("probe", args("a"))
+    full, report = first.data("full", 0), first.chains("random", 0)
+    first.write("Probe", ["text"], {"results": {"random": [report]}})
+    assert lab.Lab("probe", args("a")).key([str(full), "--seed"]) == lab.Lab("probe", args("b")).key(
+        [str(tmp_path / "b" / full.relative_to(tmp_path / "a")), "--seed"]
+    )  # names do not depend on where the work folder is
+
+    table = lab.Lab("probe", args("c", from_results=True, table_only=True))
+    assert table.chains("random", 0) == report and table.steps[-1]["reused"]  # nothing runs under --table-only
+    again = lab.Lab("probe", args("b", from_results=True))
+    assert again.chains("random", 0) == report and again.steps[-1]["reused"]  # the recorded evaluation
+    moved = again.data("full", 0)
+    assert moved.name == full.name and not moved.exists()  # recorded, and not made while nothing needs it
+    assert (
+        again.sizes(moved)
+        == first.sizes(full)
+        == {"full": {"episodes": 2, "frames": first.sizes(full)["full"]["frames"]}}
+    )
+    part = again.compose("part", [moved])  # a step not recorded yet needs it: it is made now, then used
+    assert len(list(moved.glob("*.mcap"))) == 2 and len(list(part.glob("*.mcap"))) == 2
+    assert [st["reused"] for st in again.steps] == [True, False, False]  # the data made again, then the links

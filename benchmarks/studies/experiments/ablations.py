@@ -16,8 +16,8 @@ plus blind replay of a demonstration, the scripted expert (ceiling) and the rand
 the same chains. Where the scale has single tasks (`shipped`: 10 resets per task), every agent also
 runs `grmg eval --mode tasks` on D. Every learnt agent runs the chains again with the phrasings of
 unseen_instructions.json, which no training episode uses (`grmg eval --instructions`). Each agent is
-evaluated as soon as its models exist (GR-MG and the agents without models first), so a run stopped
-midway has its first rows; --table-only writes them. Writes
+evaluated as soon as its models exist (the agents without models first, then by what the models cost),
+so a run stopped midway has its first rows; --table-only writes them. Writes
 benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (see lab.py).
 """
 
@@ -29,8 +29,9 @@ import tables
 PAPER = {"GR-MG": 4.04, "w/o progress": 3.76, "w/o text": 3.46, "w/o goal image": 3.42}  # the paper's order
 REPLAY = "blind replay of a demonstration"
 FIXED = {REPLAY: "replay", tables.CEILING: "expert", tables.FLOOR: "random"}  # agents without models
-# The evaluation order: GR-MG and the agents without models first, then the cheapest ablation to train
-ORDER = ["GR-MG", *FIXED, "w/o goal image", "w/o text", "w/o progress"]
+# The evaluation order: the agents without models first, then the rows by what their models cost to train
+# where none is trained yet (a policy; a policy and a goal generator; a second policy; a second goal generator)
+ORDER = [*FIXED, "w/o goal image", "GR-MG", "w/o text", "w/o progress"]
 PARTS = ("chains", "tasks", "unseen")  # what `evaluate` gives per row
 
 

@@ -9,6 +9,13 @@ loses at most the step it was in, and the four scripts share what they have in c
 fully-annotated A-C data, the GR-MG goal generator, the GR-MG policy) when they use one work folder.
 A training run killed midway continues from its newest checkpoint with `--resume`.
 
+A work folder is not the only place a finished step lives: every table's JSON lists its steps with
+their commands, wall times and (for evaluations) reports, so `--from-results` puts the steps of the
+committed tables back into a new work folder, on another machine, and the table goes on from there. A
+recorded model that is not in the work folder is trained again only when a step not yet recorded
+needs it (`_need`). Names hash a step's command with the work folder written as WORK, so a step has
+the same name in every work folder.
+
 Several invocations may share a work folder at once (one per core: `--only SEED` runs one seed's
 steps): a step holds a lock on `<name>.lock` while it runs, so a second invocation that reaches the
 same step waits for it and then reuses it instead of running it twice.
@@ -24,6 +31,7 @@ train.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import fcntl
 import hashlib
@@ -34,6 +42,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -121,6 +130,13 @@ def parse_args(doc: str) -> argparse.Namespace:
         "another seed meanwhile); a run without --only then reuses them and writes the table",
     )
     p.add_argument(
+        "--from-results",
+        action="store_true",
+        help="first put the finished steps recorded in this scale's committed tables (benchmarks/results/"
+        "experiments/*.json) into --work: a table begun on another machine goes on here without running "
+        "them again (a recorded model is trained again only where a step not recorded yet needs it)",
+    )
+    p.add_argument(
         "--table-only",
         action="store_true",
         help="run nothing: write the table from the steps already in --work (a row whose steps are not all "
@@ -140,8 +156,11 @@ class NotDone(SystemExit):
     """A step that --table-only found missing from the work folder (uncaught, a one-line exit)."""
 
 
-def _key(argv: list[str]) -> str:
-    return hashlib.sha1(json.dumps(argv).encode()).hexdigest()[:10]
+def _write(path: Path, data: dict) -> None:
+    """JSON written whole or not at all (a marker another invocation may be reading)."""
+    part = path.with_name(path.name + ".part")
+    part.write_text(json.dumps(data, indent=1))
+    part.replace(path)
 
 
 def final_loss(run: Path) -> dict:
@@ -172,59 +191,157 @@ class Lab:
         self.work = args.work.resolve()
         self.work.mkdir(parents=True, exist_ok=True)
         self.steps: list[dict] = []
+        # outputs of recorded steps that are not in the work folder: path -> what makes it (`_need`)
+        self._pending: dict[str, Callable[[], object]] = {}
         self.started = time.perf_counter()
+        if getattr(args, "from_results", False):
+            print(f"[{name}] {self.restore()} finished steps put into {self.work} from {RESULTS}", flush=True)
+
+    def key(self, hashed: list) -> str:
+        """The hash in a step's name: of what defines the step (its command), with paths in the work
+        folder written from WORK and files of the checkout by their path in it, so that a step recorded
+        in another work folder or checkout matches."""
+        here = self._moved(self._moved(hashed, str(self.work), "WORK"), str(ROOT), ".")
+        return hashlib.sha1(json.dumps(here).encode()).hexdigest()[:10]
+
+    @staticmethod
+    def _moved(data: object, old: str, new: str) -> object:
+        """`data` (JSON-like) with every path in the folder `old` rewritten into the folder `new`."""
+        if isinstance(data, dict):
+            return {k: Lab._moved(v, old, new) for k, v in data.items()}
+        if isinstance(data, list | tuple):
+            return [Lab._moved(v, old, new) for v in data]
+        if isinstance(data, str) and (data == old or data.startswith(old + "/")):
+            rest = data[len(old) :]
+            return rest[1:] if new == "." and rest else new + rest
+        return data
+
+    def restore(self) -> int:
+        """Write into the work folder the markers of the finished steps that the committed tables at
+        this scale record (and the reports of their evaluations); returns how many were new. Each
+        step is named again by `key`, its inputs by their own new names, so a table recorded by an
+        older naming or in another folder still matches."""
+        count = 0
+        for table in sorted(RESULTS.glob("*.json")):
+            data = json.loads(table.read_text())
+            if data.get("settings", {}).get("scale") != self.scale_name:
+                continue
+            renamed: dict[str, str] = {}  # recorded output -> its path here
+            for st in data.get("steps", []):
+                if "out" not in st or "hashed" not in st:
+                    continue  # the shipped default, or a step recorded before steps kept what they hash
+                st = self._moved(st, data["settings"]["work"], str(self.work))
+                hashed = [renamed.get(a, a) if isinstance(a, str) else a for a in st["hashed"]]
+                old = Path(st["out"])
+                suffix = ".json" if old.name.endswith(".json") else ""
+                out = old.parent / f"{old.name.removesuffix(suffix).rsplit('-', 1)[0]}-{self.key(hashed)}{suffix}"
+                renamed[str(old)] = str(out)
+                marker = out.with_name(out.name + ".done.json")
+                if marker.exists() or (st["kind"] == "eval" and "report" not in st):
+                    continue
+                out.parent.mkdir(parents=True, exist_ok=True)
+                if st["kind"] == "eval":
+                    _write(out, st["report"])
+                command = [renamed.get(a, a) for a in st.get("command", [])]
+                keep = {k: v for k, v in st.items() if k not in ("reused", "report", "label")}
+                restored = {"label": st["label"], "command": command, "hashed": hashed, "restored": table.name}
+                _write(marker, {**keep, **restored, "out": str(out)})
+                count += 1
+        return count
 
     # -- running and caching -------------------------------------------------------------------
 
-    def _step(self, kind: str, label: str, out: Path, argv: list[str]) -> dict:
-        """Run `grmg <argv>` unless `out`'s marker says it ran; returns the marker. What an interrupted
-        step left is kept where the command continues from it: a training run's checkpoints (it
-        resumes) and a data folder's episodes (generation skips those already written)."""
+    def _step(self, kind: str, label: str, out: Path, argv: list, make: Callable[[], None] | None = None) -> dict:
+        """Run `grmg <argv> --out <out>` (or `make()`, which fills the folder `out` from the paths in
+        `argv`) unless `out`'s marker says it ran; returns the marker. What an interrupted step left is
+        kept where the command continues from it: a training run's checkpoints (it resumes) and a data
+        folder's episodes (generation skips those already written)."""
         marker = out.with_name(out.name + ".done.json")
         if self.table_only:  # never waits: a step another invocation is running is not done yet
             if not marker.exists():
                 raise NotDone(f"[{self.name}] --table-only: step {label!r} is not in {self.work} yet")
             return self._reuse(label, out, marker)
         out.parent.mkdir(parents=True, exist_ok=True)
-        with open(out.with_name(out.name + ".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # waits while another invocation runs this step
-            if marker.exists():
+        with self._locked(out):
+            if marker.exists() and (out.exists() or kind != "eval"):
+                if not out.exists():  # recorded elsewhere (--from-results): made again if a step needs it
+                    self._pending[str(out)] = lambda: self._run(kind, label, out, argv, marker, make)
                 return self._reuse(label, out, marker)
-            return self._run(kind, label, out, argv, marker)
+            return self._run(kind, label, out, argv, marker, make)
+
+    @contextlib.contextmanager
+    def _locked(self, out: Path) -> Iterator[None]:
+        """Holds `<out>.lock`: waits while another invocation makes `out`."""
+        with open(out.with_name(out.name + ".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            yield
+
+    def _need(self, *inputs: object) -> None:
+        """Make the outputs among `inputs` that are recorded but not in the work folder (and theirs)."""
+        for path in map(str, inputs):
+            if make := self._pending.pop(path, None):
+                with self._locked(Path(path)):
+                    if Path(path).exists():  # another invocation made it meanwhile
+                        continue
+                    self.steps = [st for st in self.steps if st.get("out") != path]  # its reuse: now it runs
+                    make()
 
     def _reuse(self, label: str, out: Path, marker: Path) -> dict:
         done = json.loads(marker.read_text())
-        self.steps.append({**done, "label": label, "reused": True, **final_loss(out)})
+        self.steps.append({**done, "label": label, "reused": True, **self.final_loss(out)})
         return done
 
-    def _run(self, kind: str, label: str, out: Path, argv: list[str], marker: Path) -> dict:
-        pattern = {"train": "checkpoints/step_*", "data": "*.mcap"}.get(kind)
+    def final_loss(self, run: Path) -> dict:
+        """`final_loss` of a run, or as its marker recorded it where the run is not in the work folder."""
+        marker = run.with_name(run.name + ".done.json")
+        if run.is_dir() or not marker.exists():
+            return final_loss(run)
+        return {k: v for k, v in json.loads(marker.read_text()).items() if k in ("first_loss", "final_loss")}
+
+    def _run(
+        self, kind: str, label: str, out: Path, argv: list, marker: Path, make: Callable[[], None] | None = None
+    ) -> dict:
+        self._need(*argv)
+        pattern = {"train": "checkpoints/step_*", "data": "*.mcap"}.get(kind) if make is None else None
         resume = bool(pattern) and out.is_dir() and any(out.glob(pattern))
         if out.exists() and not resume:
             shutil.rmtree(out) if out.is_dir() else out.unlink()
-        cmd = [sys.executable, "-m", "grmg.cli", *argv, *(["--resume"] if resume and kind == "train" else [])]
-        print(f"[{self.name}] {label}: {' '.join(cmd[2:])}", flush=True)
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        if make is None:
+            command = ["grmg", *argv, "--out", str(out), *(["--resume"] if resume and kind == "train" else [])]
+            self._command(label, command)
+        else:
+            out.mkdir(parents=True)
+            make()
         wall = time.perf_counter() - t0
-        if proc.returncode != 0:
-            raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}")
         done = {
             "kind": kind,
             "label": label,
-            "command": ["grmg", *argv],
+            **({"command": ["grmg", *argv, "--out", str(out)]} if make is None else {}),
             "out": str(out),
+            "hashed": argv,
             "wall_s": round(wall, 1),
             "resumed": resume,
+            **final_loss(out),
+            **({"sizes": self.sizes(out)} if kind == "data" else {}),
+            **({"report": self._report(out)} if kind == "eval" else {}),
         }
-        marker.write_text(json.dumps(done, indent=1))
-        self.steps.append({**done, "reused": False, **final_loss(out)})
+        _write(marker, done)
+        self.steps.append({**done, "reused": False})
         print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
         return done
 
-    def _named(self, folder: str, label: str, argv: list[str]) -> Path:
-        return self.work / folder / f"{label}-{_key(argv)}"
+    def _command(self, label: str, command: list[str]) -> None:
+        """Run `grmg ...` as this checkout's `python -m grmg.cli`, one torch thread; exits on failure."""
+        print(f"[{self.name}] {label}: {' '.join(command)}", flush=True)
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        cmd = [sys.executable, "-m", "grmg.cli", *command[1:]]
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}")
+
+    def _named(self, folder: str, label: str, argv: list) -> Path:
+        return self.work / folder / f"{label}-{self.key(argv)}"
 
     # -- data ----------------------------------------------------------------------------------
 
@@ -236,7 +353,7 @@ class Lab:
         s = self.scale
         if part == "goalgen" or (part == "full" and s.recipe):
             argv, out = self._recipe_data(part)
-            self._step("data", f"data {part} (the shipped default's)", out, [*argv, "--out", str(out)])
+            self._step("data", f"data {part} (the shipped default's)", out, argv)
             return out
         opts = {
             "full": ["--episodes", str(s.full_episodes)],
@@ -247,7 +364,7 @@ class Lab:
         base = 1_000_000 * seed + 100_000 * ["full", "play", "hand", "test"].index(part)
         argv = ["data", "generate", *opts, "--seed", str(base), "--image-size", str(s.image_size)]
         out = self._named("data", f"{part}-s{seed}", argv)
-        self._step("data", f"data {part} seed {seed}", out, [*argv, "--out", str(out)])
+        self._step("data", f"data {part} seed {seed}", out, argv)
         return out
 
     def row(self, label: str, seed: int, build, *args):
@@ -278,16 +395,16 @@ class Lab:
         run sees several generated parts without generating them again."""
         from grmg.datasets.selection import Selection, select_episodes
 
-        key = [str(p) for p in sources] + [str(fraction)]
-        out = self.work / "data" / f"{label}-{_key(key)}"
-        marker = out.with_name(out.name + ".done.json")
-        if not marker.exists():
-            shutil.rmtree(out, ignore_errors=True)
-            out.mkdir(parents=True)
+        hashed = [*map(str, sources), str(fraction)]
+        out = self._named("data", label, hashed)
+
+        def make() -> None:
             for src in sources:
                 for path, _ in select_episodes(src, Selection(fraction=fraction)).episodes:
                     os.link(path, out / path.name)
-            marker.write_text(json.dumps({"kind": "compose", "sources": key[:-1], "fraction": fraction}))
+
+        share = f" ({fraction:.0%} of each task's demos)" if fraction < 1 else ""
+        self._step("data", f"data {label}: links to {', '.join(map(_short, sources))}{share}", out, hashed, make)
         return out
 
     def relabelled(self, src: Path, instructions: dict[str, str]) -> Path:
@@ -295,22 +412,26 @@ class Lab:
         from grmg.episodes.folder import list_episodes
         from grmg.episodes.relabel import relabel
 
-        out = self.work / "data" / f"{src.name}-unseen-{_key(sorted(instructions.items()))}"
-        marker = out.with_name(out.name + ".done.json")
-        if not marker.exists():
-            shutil.rmtree(out, ignore_errors=True)
-            out.mkdir(parents=True)
+        hashed = [str(src), sorted(instructions.items())]
+        out = self._named("data", f"{_short(src)}-unseen", hashed)
+
+        def make() -> None:
             for path in src.glob("*.mcap"):
                 os.link(path, out / path.name)  # relabel writes a new file and renames it over the link
             for entry in list_episodes(out):
                 relabel(out, entry.id, instructions[entry.meta.task])
-            marker.write_text(json.dumps({"kind": "relabel", "source": str(src)}))
+
+        self._step("data", f"data {_short(src)} with unseen phrasings (relabelled links)", out, hashed, make)
         return out
 
     def sizes(self, folder: Path) -> dict:
-        """Episodes and frames per annotation, for the report."""
+        """Episodes and frames per annotation, for the report (as its marker recorded them where the
+        folder is not in the work folder)."""
         from grmg.episodes.folder import list_episodes
 
+        marker = folder.with_name(folder.name + ".done.json")
+        if not folder.is_dir() and marker.exists():
+            return json.loads(marker.read_text())["sizes"]
         out: dict[str, dict[str, int]] = {}
         for e in list_episodes(folder):
             row = out.setdefault(e.meta.annotation, {"episodes": 0, "frames": 0})
@@ -346,7 +467,7 @@ class Lab:
 
     def _train(self, label: str, name: str, argv: list[str]) -> Path:
         out = self._named("runs", name, argv)
-        self._step("train", label, out, [*argv, "--out", str(out)])
+        self._step("train", label, out, argv)
         return out
 
     def goalgen(self, data: Path, seed: int, progress: bool = True) -> Path | str:
@@ -459,9 +580,13 @@ class Lab:
         argv += ["--instructions", str(instructions)] if instructions else []
         out = self._named("evals", f"{kind}-{agent}-s{seed}", argv).with_suffix(".json")
         unseen = ", unseen instructions" if instructions else ""
-        self._step("eval", f"{kind}: {name or agent}{unseen}, seed {seed}", out, [*argv, "--out", str(out)])
-        report = json.loads(out.read_text())
-        return {k: v for k, v in report.items() if k not in ("results", "attempts")}
+        self._step("eval", f"{kind}: {name or agent}{unseen}, seed {seed}", out, argv)
+        return self._report(out)
+
+    @staticmethod
+    def _report(out: Path) -> dict:
+        """An evaluation's report without its per-chain or per-attempt records (what tables and markers keep)."""
+        return {k: v for k, v in json.loads(out.read_text()).items() if k not in ("results", "attempts")}
 
     def bounds(self, seed: int) -> dict[str, dict]:
         """The scripted expert (ceiling) and the random agent (floor) on the chains every agent of
@@ -489,9 +614,9 @@ class Lab:
             "eval",
             f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}",
             out,
-            [*argv, "--out", str(out)],
+            argv,
         )
-        return json.loads(out.read_text())
+        return self._report(out)
 
     def copy_current(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
         """The reference a goal generator must beat: the current frame itself as the goal. `grmg eval

@@ -51,7 +51,7 @@ def evaluate(x: lab.Lab, label: str, seed: int) -> tuple[dict, dict | None, floa
     agent, policy, goalgen = models(x, label, seed)
     chains = x.chains(agent, seed, policy, goalgen, name=label)
     tasks = x.tasks(agent, seed, policy, goalgen, name=label) if x.scale.resets else None
-    return chains, tasks, lab.final_loss(policy).get("final_loss") if policy and policy != lab.SHIPPED else None
+    return chains, tasks, x.final_loss(policy).get("final_loss") if policy and policy != lab.SHIPPED else None
 
 
 def main() -> None:
