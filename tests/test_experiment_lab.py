@@ -233,6 +233,8 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
 
     table = lab.Lab("probe", args("c", from_results=True, table_only=True))
     assert table.chains("random", 0) == report and table.steps[-1]["reused"]  # nothing runs under --table-only
+    table.data("full", 0)
+    table.write("Probe", ["text"], {"results": {"random": [report]}})  # what it reused, recorded again
     again = lab.Lab("probe", args("b", from_results=True))
     assert again.chains("random", 0) == report and again.steps[-1]["reused"]  # the recorded evaluation
     moved = again.data("full", 0)

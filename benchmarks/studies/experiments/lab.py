@@ -243,7 +243,7 @@ class Lab:
                 if st["kind"] == "eval":
                     _write(out, st["report"])
                 command = [renamed.get(a, a) for a in st.get("command", [])]
-                keep = {k: v for k, v in st.items() if k not in ("reused", "report", "label")}
+                keep = {k: v for k, v in st.items() if k not in ("reused", "label")}
                 restored = {"label": st["label"], "command": command, "hashed": hashed, "restored": table.name}
                 _write(marker, {**keep, **restored, "out": str(out)})
                 count += 1
@@ -288,6 +288,8 @@ class Lab:
 
     def _reuse(self, label: str, out: Path, marker: Path) -> dict:
         done = json.loads(marker.read_text())
+        if done["kind"] == "eval" and "report" not in done:  # a marker written before markers kept it
+            done["report"] = self._report(out)
         self.steps.append({**done, "label": label, "reused": True, **self.final_loss(out)})
         return done
 
