@@ -4,6 +4,7 @@ short scripted-expert and random chains, no training."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import statistics
@@ -247,3 +248,20 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     part = again.compose("part", [moved])  # a step not recorded yet needs it: it is made now, then used
     assert len(list(moved.glob("*.mcap"))) == 2 and len(list(part.glob("*.mcap"))) == 2
     assert [st["reused"] for st in again.steps] == [True, False, False]  # the data made again, then the links
+
+
+def test_the_act_row_is_planned_on_the_single_tasks_and_chains_of_every_other_agent_of_its_seed(
+    tmp_path, monkeypatch
+) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies"))
+    import lerobot_act
+
+    monkeypatch.setitem(lab.SCALES, "micro", dataclasses.replace(MICRO, resets=1, act_minutes=1))
+    x = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=2, workers=1, work=tmp_path, only=None))
+    plan = lerobot_act.plan_given(json.dumps(x.act_plan(1)))
+    tasks, chains = x.tasks("random", 1)["settings"], x.chains("random", 1)["settings"]  # real `grmg eval` reports
+    assert (plan["seed"], plan["tasks"], plan["max_steps"]) == (tasks["seed"], tasks["tasks"], tasks["max_steps"])
+    assert plan["chain_seed"] == chains["seed"] and plan["resets"] == 1 and plan["chains"] == 1
+    assert plan["variants"] == ["D"] and plan["render_size"] == 32  # the size GR-MG's evaluations pass (--image-size)
+    with pytest.raises(SystemExit, match="--plan lacks"):
+        lerobot_act.plan_given(json.dumps({"variants": ["D"]}))

@@ -4,7 +4,7 @@ demonstrations, evaluated in our harness next to GR-MG, blind replay, random and
     python benchmarks/studies/lerobot_act.py --data RECORDINGS --budget-min MIN [--default-train-min MIN]
         [--image-size 64] [--batch-size 8] [--threads 1] [--chunk 20] [--n-action-steps 10]
         [--lerobot-arg=--policy.dim_model=256 ...] [--workers 1] [--work DIR] [--out STEM]
-        [--baseline benchmarks/results/agent_tasks.json] [--resets R --chains C --eval-tasks A,B]
+        [--baseline benchmarks/results/agent_tasks.json] [--resets R --chains C --eval-tasks A,B] [--plan JSON]
 
 1. Export: ``grmg data export --format lerobot --image-size 64`` of the ``full`` episodes of
    RECORDINGS on ``--variants`` (default A,B,C): give it the shipped policy's training data
@@ -29,6 +29,9 @@ demonstrations, evaluated in our harness next to GR-MG, blind replay, random and
    comparable. ``--workers N`` runs N processes, each with its own policy server (the factory starts
    one per process); the result is the same as with 1. ACT has no language input: it gets the
    instruction (LeRobot's processors want a task) but must tell tasks apart from images and state.
+   ``--plan JSON`` names the evaluations instead of a baseline file (the keys ``plan_from`` gives):
+   the paper tables' ACT row (benchmarks/studies/experiments/ablations.py) runs ACT on its seed's
+   own resets and chains that way, and compares it there; OUT then holds ACT's row alone.
 4. The table (lerobot_act_table.py): GR-MG with generated goals, blind replay, random and the expert
    read from ``--baseline`` (benchmarks/results/agent_tasks.json: seeds from 0, 10 resets per task,
    20 chains on D), ACT from its own evaluation, the data, both budgets and a generated sentence
@@ -77,11 +80,13 @@ from grmg.evaluation.chains import evaluate
 from grmg.evaluation.tasks import evaluate_tasks
 from grmg.interop.lerobot import ExportConfig, export_lerobot
 from grmg.sim.env import EnvConfig
+from grmg.sim.tasks import TASKS
 
 REPO_ID = "grmg/export"  # LeRobot wants a repo id; with --dataset.root nothing is downloaded
 LEROBOT = "0.4.4"
 DEFAULT_CARD = CHECKOUT / "grmg" / "pretrained" / "default"
 BASELINE_ROWS = ("grmg", "replay", "random", "expert")
+PLAN_KEYS = ("variants", "seed", "resets", "tasks", "max_steps", "chains", "chain_seed", "render_size")
 
 
 def parameters(weights: Path) -> int:
@@ -313,6 +318,19 @@ def plan_from(baseline: dict, args: argparse.Namespace) -> dict:
     return plan
 
 
+def plan_given(text: str) -> dict:
+    """``--plan``'s JSON: the evaluations a caller (the paper tables' ACT row) wants, in the keys
+    ``plan_from`` gives; ``tasks`` null for every task."""
+    try:
+        plan = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"lerobot_act: --plan is not JSON ({e})") from None
+    missing = [k for k in PLAN_KEYS if k not in plan]
+    if missing:
+        raise SystemExit(f"lerobot_act: --plan lacks {missing} (it needs {list(PLAN_KEYS)})")
+    return {**plan, "tasks": plan["tasks"] or list(TASKS), "comparable": True}
+
+
 def steps_per_second(report: dict) -> float:
     """Control steps the agent took per second of the evaluation's wall time."""
     if "attempts" in report:
@@ -384,6 +402,8 @@ def default_budget(card: Path, train_min: float | None) -> dict:
 
 def headline(rows: dict, plan: dict) -> str:
     """The sentence saying who wins, or why there is none."""
+    if "grmg" not in rows:
+        return "ACT alone, on the evaluations `--plan` asked for; the table that asked compares it with the others."
     if plan["comparable"]:
         return verdict(rows["grmg"], rows["act"])
     return (
@@ -393,9 +413,13 @@ def headline(rows: dict, plan: dict) -> str:
 
 
 def markdown(rows: dict, plan: dict, exported: dict, trained: dict, ours: dict, args: argparse.Namespace) -> str:
-    base = shown(args.baseline.resolve())
     title = "# LeRobot's ACT vs GR-MG on our benchmark (lerobot-train, from scratch, CPU)"
     same = " (the same seeds and counts)" if plan["comparable"] else ""
+    others = (
+        f"{', '.join(ROWS[k] for k in BASELINE_ROWS)} are read from `{shown(args.baseline.resolve())}`{same}; "
+        if "grmg" in rows
+        else ""
+    )
     lines = [title, "", headline(rows, plan), ""]
     lines += main_table(rows, plan["variants"])
     lines += [
@@ -403,8 +427,7 @@ def markdown(rows: dict, plan: dict, exported: dict, trained: dict, ours: dict, 
         f"Single tasks: {plan['resets']} resets per task from seed {plan['seed']} on each of {len(plan['tasks'])} "
         f"tasks ({len(plan['tasks']) * plan['resets']} attempts a variant; the mean of the per-task rates); chains: "
         f"{plan['chains']} chains of 5 on D from seed {plan['chain_seed']}; {plan['max_steps']} control steps a task; "
-        f"frames rendered at {plan['render_size']} px. {', '.join(ROWS[k] for k in BASELINE_ROWS)} are read from "
-        f"`{base}`{same}; ACT's row is its own evaluation in the same harness "
+        f"frames rendered at {plan['render_size']} px. {others}ACT's row is its own evaluation in the same harness "
         f"(`grmg.evaluation.tasks.evaluate_tasks`, `grmg.evaluation.chains.evaluate`), its frames resized to "
         f"{exported['image_size']} px as the export resized its demonstrations.",
         "",
@@ -428,7 +451,7 @@ def markdown(rows: dict, plan: dict, exported: dict, trained: dict, ours: dict, 
         recorded, rendered = exported["source_size"], plan["render_size"]
         lines += ["", f"**The demonstrations were recorded at {recorded} px but the harness renders {rendered} px: "
                   "ACT sees frames resized from another size than its training frames.**"]  # fmt: skip
-    tasks = per_task_table(rows["grmg"], rows["act"], plan["variants"])
+    tasks = per_task_table(rows["grmg"], rows["act"], plan["variants"]) if "grmg" in rows else []
     if tasks:
         lines += ["", "## Per task (successes / attempts)", "", *tasks]
     speeds = [f"{key} {r['control_steps_per_s']:.1f}" for key, r in rows["act"].items()]
@@ -464,6 +487,11 @@ def main() -> None:
         help="one more lerobot-train option, e.g. --lerobot-arg=--policy.dim_model=256 (repeatable)",
     )
     parser.add_argument("--baseline", type=Path, default=RESULTS / "agent_tasks.json", help="the other rows' results")
+    parser.add_argument(
+        "--plan",
+        help="instead of --baseline: the evaluations as JSON with the keys " + ", ".join(PLAN_KEYS) + " (tasks null: "
+        "all), ACT alone in the table (how the paper tables' ACT row runs it)",
+    )
     parser.add_argument("--resets", type=int, help="resets per task (default: the baseline's; smoke runs only)")
     parser.add_argument("--chains", type=int, help="chains on D (default: the baseline's; smoke runs only)")
     parser.add_argument("--eval-tasks", help="tasks to evaluate (default: the baseline's; smoke runs only)")
@@ -473,11 +501,14 @@ def main() -> None:
     parser.add_argument("--venv", type=Path, default=DEFAULT_VENV, help=f"side environment (default {DEFAULT_VENV})")
     add_out_option(parser, None)
     args = parser.parse_args()
-    baseline = json.loads(args.baseline.read_text())
-    missing = [k for k in BASELINE_ROWS if k not in baseline]
-    if missing:
-        raise SystemExit(f"lerobot_act: {args.baseline} has no rows {missing}")
-    plan = plan_from(baseline, args)
+    if args.plan:
+        baseline, plan = {}, plan_given(args.plan)
+    else:
+        baseline = json.loads(args.baseline.read_text())
+        missing = [k for k in BASELINE_ROWS if k not in baseline]
+        if missing:
+            raise SystemExit(f"lerobot_act: {args.baseline} has no rows {missing}")
+        plan = plan_from(baseline, args)
     ensure_venv(args.venv, LEROBOT)
     work = (args.work or Path(tempfile.mkdtemp(prefix="lerobot-act-"))).resolve()
     work.mkdir(parents=True, exist_ok=True)
@@ -491,12 +522,16 @@ def main() -> None:
     finally:
         factory.close()
     ours = default_budget(DEFAULT_CARD, args.default_train_min)
-    rows = {"grmg": baseline["grmg"], "act": act, **{k: baseline[k] for k in BASELINE_ROWS[1:]}}
+    rows = (
+        {"act": act}
+        if args.plan
+        else {"grmg": baseline["grmg"], "act": act, **{k: baseline[k] for k in BASELINE_ROWS[1:]}}
+    )
     md = markdown(rows, plan, exported, trained, ours, args)
     data = {
         "settings": {k: shown(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
         "plan": plan,
-        "baseline": shown(args.baseline.resolve()),
+        "baseline": None if args.plan else shown(args.baseline.resolve()),
         "export": exported,
         "training": trained,
         "default_policy": ours,

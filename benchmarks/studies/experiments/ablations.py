@@ -12,13 +12,16 @@ the fully-annotated data (`grmg train policy --stage finetune`, plain, `--no-tex
   w/o text        the --no-text policy (goal image only) + the goal generator with progress
   w/o goal image  the --no-goal-image policy (text only, GR-1-like); no goal generator
 
-plus blind replay of a demonstration, the scripted expert (ceiling) and the random agent (floor) on
-the same chains. Where the scale has single tasks (`shipped`: 10 resets per task), every agent also
-runs `grmg eval --mode tasks` on D. Every learnt agent runs the chains again with the phrasings of
-unseen_instructions.json, which no training episode uses (`grmg eval --instructions`). Each agent is
-evaluated as soon as its models exist (the agents without models first, then by what the models cost),
-so a run stopped midway has its first rows; --table-only writes them. Writes
-benchmarks/results/experiments/ablations.{json,md}. Steps are cached in --work (see lab.py).
+plus blind replay of a demonstration, the scripted expert (ceiling) and the random agent (floor) on the
+same chains, and where the scale has one (`shipped`) a LeRobot ACT row: ACT trained from scratch by
+lerobot-train on the same demonstrations for the GR-MG policy's training wall-clock, then run on the
+same single tasks and chains (benchmarks/studies/lerobot_act.py, in its side environment). Where the
+scale has single tasks (`shipped`: 10 resets per task), every agent also runs `grmg eval --mode tasks`
+on D. Every learnt agent runs the chains again with the phrasings of unseen_instructions.json, which no
+training episode uses (`grmg eval --instructions`). Each agent is evaluated as soon as its models exist
+(the agents without models first, then by what the models cost), so a run stopped midway has its first
+rows; --table-only writes them. Writes benchmarks/results/experiments/ablations.{json,md}. Steps are
+cached in --work (see lab.py).
 """
 
 from __future__ import annotations
@@ -29,9 +32,11 @@ import tables
 PAPER = {"GR-MG": 4.04, "w/o progress": 3.76, "w/o text": 3.46, "w/o goal image": 3.42}  # the paper's order
 REPLAY = "blind replay of a demonstration"
 FIXED = {REPLAY: "replay", tables.CEILING: "expert", tables.FLOOR: "random"}  # agents without models
+ACT = "LeRobot ACT (from scratch)"
 # The evaluation order: the agents without models first, then the rows by what their models cost to train
-# where none is trained yet (a policy; a policy and a goal generator; a second policy; a second goal generator)
-ORDER = [*FIXED, "w/o goal image", "GR-MG", "w/o text", "w/o progress"]
+# where none is trained yet (a policy; a policy and a goal generator; a second policy; ACT, an
+# uninterrupted run of a policy's time; a second goal generator)
+ORDER = [*FIXED, "w/o goal image", "GR-MG", "w/o text", ACT, "w/o progress"]
 PARTS = ("chains", "tasks", "unseen")  # what `evaluate` gives per row
 
 
@@ -47,6 +52,8 @@ def models(x: lab.Lab, label: str, full, seed: int) -> tuple:
 def evaluate(x: lab.Lab, label: str, full, seed: int) -> dict[str, dict | None]:
     """A row's chains on D; for a learnt agent its chains on D with unseen_instructions.json's
     phrasings; its single tasks on D where the scale has them (the longest, last)."""
+    if label == ACT:  # it reads no instruction: its unseen-instruction chains are its chains
+        return {**x.act(full, seed), "unseen": None}
     agent, policy, goalgen = models(x, label, full, seed)
     chains = x.chains(agent, seed, policy, goalgen, name=label)
     unseen = x.chains(agent, seed, policy, goalgen, lab.UNSEEN, name=label) if label in PAPER else None
@@ -56,20 +63,21 @@ def evaluate(x: lab.Lab, label: str, full, seed: int) -> dict[str, dict | None]:
 
 def main() -> None:
     x = lab.Lab("ablations", lab.parse_args(__doc__))
-    results: dict[str, dict[str, list[dict]]] = {part: {k: [] for k in [*PAPER, *FIXED]} for part in PARTS}
+    agents = [*PAPER, *([ACT] if x.scale.act_minutes else []), *FIXED]
+    results: dict[str, dict[str, list[dict]]] = {part: {k: [] for k in agents} for part in PARTS}
     sizes = {}
     for seed in x.seeds:
         full = x.data("full", seed)
         sizes[seed] = {"train (A-C)": x.sizes(full)}
-        for label in ORDER:
+        for label in (k for k in ORDER if k in agents):
             if done := x.row(label, seed, evaluate, x, label, full, seed):
                 for part, report in done.items():
                     if report is not None:
                         results[part][label].append(report)
     rows, tasks = x.complete(results["chains"]), x.complete(results["tasks"]) if x.scale.resets else None
     learnt = [k for k in PAPER if k in rows]
-    # the agents without models never read the instruction (replay picks its demonstration by the task)
-    unseen = {**{k: results["unseen"][k] for k in learnt}, **{k: rows[k] for k in FIXED if k in rows}}
+    # the agents without models and ACT never read the instruction (replay picks its demonstration by the task)
+    unseen = {**{k: results["unseen"][k] for k in learnt}, **{k: rows[k] for k in [ACT, *FIXED] if k in rows}}
     words = (
         tables.chain_table(unseen, {}, where="on D, unseen instructions (unseen_instructions.json)"),
         x.reading(unseen, learnt, limits=False),

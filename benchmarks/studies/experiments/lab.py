@@ -83,6 +83,7 @@ class Scale:
     device: str = "cpu"
     recipe: bool = False  # the shipped default's data recipe and training runs (full_episodes unused)
     resets: int = 0  # single tasks on D per task, agent and seed (`grmg eval --mode tasks`; 0: chains only)
+    act_minutes: float = 0  # LeRobot ACT's training budget for its row (0: no ACT row)
 
 
 SCALES: dict[str, Scale] = {
@@ -90,7 +91,7 @@ SCALES: dict[str, Scale] = {
     "small": Scale("tiny", 64, 200, 30, 100, 30, 1500, 1500, 20, 200),
     "cpu": Scale("cpu", 128, 300, 60, 150, 40, None, None, 100, 200),
     "gpu": Scale("gpu", 128, 1000, 200, 500, 100, None, None, 100, 500, device="cuda"),
-    "shipped": Scale("cpu", 128, 0, 400, 600, 40, None, None, 20, 200, recipe=True, resets=10),
+    "shipped": Scale("cpu", 128, 0, 400, 600, 40, None, None, 20, 200, recipe=True, resets=10, act_minutes=83),
 }
 SCALE_HELP = (
     "presets: tiny (tiny models at 16 px, 300 steps, 10 chains: minutes on one core), small (tiny models, "
@@ -109,6 +110,14 @@ GOALGEN_RECIPE = [
 GOALGEN_LRS = ("2e-4", "1e-4")  # its second and third goal generator runs, each from the one before
 RECIPE_SEED = 1000  # the data recipe's seed: at the shipped scale every seed trains on the shipped data
 SHIPPED = "default"  # what --policy and --goalgen name the shipped checkpoints by
+# LeRobot's ACT row (benchmarks/studies/lerobot_act.py): its budget is the shipped policy's training
+# wall-clock here (its trunk and locator stage, one thread each: 55 + 28 min for seed 0's policy
+# without goal image in results/experiments/ablations.json), one torch thread like every other step,
+# and the width lerobot_act.notes.md chose for a CPU budget.
+ACT_SCRIPT = "benchmarks/studies/lerobot_act.py"
+ACT_FLAGS = ["--threads", "1", "--batch-size", "8"]
+ACT_FLAGS += ["--lerobot-arg=--policy.dim_model=256", "--lerobot-arg=--policy.dim_feedforward=1024"]
+MAX_STEPS = 150  # control steps per task: `grmg eval`'s default, which every evaluation here uses
 
 
 def parse_args(doc: str) -> argparse.Namespace:
@@ -310,8 +319,8 @@ class Lab:
             shutil.rmtree(out) if out.is_dir() else out.unlink()
         t0 = time.perf_counter()
         if make is None:
-            command = ["grmg", *argv, "--out", str(out), *(["--resume"] if resume and kind == "train" else [])]
-            self._command(label, command)
+            again = ["--resume"] if resume and kind == "train" else []  # data generation skips what is there itself
+            self._command(label, [*self._program(argv), "--out", str(out), *again])
         else:
             out.mkdir(parents=True)
             make()
@@ -319,7 +328,7 @@ class Lab:
         done = {
             "kind": kind,
             "label": label,
-            **({"command": ["grmg", *argv, "--out", str(out)]} if make is None else {}),
+            **({"command": [*self._program(argv), "--out", str(out)]} if make is None else {}),
             "out": str(out),
             "hashed": argv,
             "wall_s": round(wall, 1),
@@ -333,11 +342,17 @@ class Lab:
         print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
         return done
 
+    @staticmethod
+    def _program(argv: list[str]) -> list[str]:
+        """A step's command: `grmg <argv>`, or for a script of this checkout (`*.py`) the script's."""
+        return argv if argv[0].endswith(".py") else ["grmg", *argv]
+
     def _command(self, label: str, command: list[str]) -> None:
-        """Run `grmg ...` as this checkout's `python -m grmg.cli`, one torch thread; exits on failure."""
+        """Run `grmg ...` as this checkout's `python -m grmg.cli` (a script as `python SCRIPT`), one
+        torch thread; exits on failure."""
         print(f"[{self.name}] {label}: {' '.join(command)}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-        cmd = [sys.executable, "-m", "grmg.cli", *command[1:]]
+        cmd = [sys.executable, *(["-m", "grmg.cli", *command[1:]] if command[0] == "grmg" else command)]
         proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         if proc.returncode != 0:
             raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}")
@@ -551,15 +566,56 @@ class Lab:
     ) -> dict:
         """A chain evaluation on D (`name`: the agent's row, for the step table). Every agent of one
         seed runs the same chains (same chain seeds)."""
-        mode = ["--chains", str(self.scale.chains), "--seed", str(900_000 + 1_000_000 * seed)]
+        mode = ["--chains", str(self.scale.chains), "--seed", str(self.chain_seed(seed))]
         return self._eval("chains", mode, agent, seed, policy, goalgen, instructions, name)
+
+    @staticmethod
+    def chain_seed(seed: int) -> int:
+        return 900_000 + 1_000_000 * seed
+
+    @staticmethod
+    def reset_seed(seed: int) -> int:
+        return 800_000 + 1_000_000 * seed
 
     def tasks(
         self, agent: str, seed: int, policy: Path | str | None = None, goalgen: Path | str | None = None, name: str = ""
     ) -> dict:
         """Single tasks on D, `Scale.resets` per task: every agent of one seed on the same resets."""
-        mode = ["--mode", "tasks", "--resets", str(self.scale.resets), "--seed", str(800_000 + 1_000_000 * seed)]
+        mode = ["--mode", "tasks", "--resets", str(self.scale.resets), "--seed", str(self.reset_seed(seed))]
         return self._eval("tasks", mode, agent, seed, policy, goalgen, None, name)
+
+    def act_plan(self, seed: int) -> dict:
+        """The evaluations of `seed` that the ACT row runs: the single tasks and chains on D that
+        `tasks` and `chains` give every other agent of the seed (lerobot_act.py's --plan)."""
+        s = self.scale
+        return {
+            "variants": ["D"],
+            "seed": self.reset_seed(seed),
+            "resets": s.resets,
+            "tasks": None,
+            "max_steps": MAX_STEPS,
+            "chains": s.chains,
+            "chain_seed": self.chain_seed(seed),
+            "render_size": s.image_size,
+        }
+
+    def act(self, data: Path, seed: int) -> dict[str, dict]:
+        """LeRobot's ACT trained by `lerobot-train` on the full episodes of `data` for
+        `Scale.act_minutes` of wall clock, then run on `act_plan(seed)`: its chain and task reports."""
+        s = self.scale
+        budget = ["--budget-min", f"{s.act_minutes:g}", "--default-train-min", f"{s.act_minutes:g}"]
+        argv = [ACT_SCRIPT, "--data", str(data), *budget, "--seed", str(seed), *ACT_FLAGS]
+        argv += ["--plan", json.dumps(self.act_plan(seed)), "--workers", str(self.workers)]
+        argv += ["--work", str(self._named("runs", f"act-s{seed}", argv))]  # its export and training
+        out = self._named("evals", f"act-s{seed}", argv).with_suffix(".json")
+        self._step(
+            "eval",
+            f"LeRobot ACT: {s.act_minutes:g} min of lerobot-train, then tasks and chains, seed {seed}",
+            out,
+            argv,
+        )
+        runs = self._report(out)["act"]
+        return {"chains": runs["chains_D"], "tasks": runs["tasks_D"]}
 
     def _eval(
         self,
