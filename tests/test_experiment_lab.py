@@ -265,3 +265,19 @@ def test_the_act_row_is_planned_on_the_single_tasks_and_chains_of_every_other_ag
     assert plan["variants"] == ["D"] and plan["render_size"] == 32  # the size GR-MG's evaluations pass (--image-size)
     with pytest.raises(SystemExit, match="--plan lacks"):
         lerobot_act.plan_given(json.dumps({"variants": ["D"]}))
+
+
+def test_relabelled_links_carry_the_new_phrasings_and_leave_the_source_as_it_was(tmp_path, monkeypatch) -> None:
+    from grmg.episodes.folder import list_episodes
+
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    x = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))
+    test = x.data("test", 0)
+    before = {e.id: e.meta.instruction for e in list_episodes(test)}
+    unseen = {e.meta.task: f"please do the {e.meta.task.replace('_', ' ')} thing" for e in list_episodes(test)}
+    moved = x.relabelled(test, unseen)
+    assert {e.id: e.meta.instruction for e in list_episodes(moved)} == {
+        e.id: unseen[e.meta.task] for e in list_episodes(test)
+    }
+    assert {e.id: e.meta.instruction for e in list_episodes(test)} == before != {}
+    assert x.relabelled(test, unseen) == moved and x.steps[-1]["reused"]  # a step like the others
