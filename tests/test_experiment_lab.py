@@ -280,4 +280,27 @@ def test_relabelled_links_carry_the_new_phrasings_and_leave_the_source_as_it_was
         e.id: unseen[e.meta.task] for e in list_episodes(test)
     }
     assert {e.id: e.meta.instruction for e in list_episodes(test)} == before != {}
-    assert x.relabelled(test, unseen) == moved and x.steps[-1]["reused"]  # a step like the others
+    again = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))
+    assert again.relabelled(test, unseen) == moved and again.steps[-1]["reused"]  # a step like the others
+
+
+def test_rows_some_seeds_have_not_run_yet_get_a_table_of_their_own(reports, tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    args = argparse.Namespace(scale="tiny", seeds=2, workers=1, work=tmp_path / "w", only=None, table_only=True)
+    x = lab.Lab("probe", args)
+
+    def not_yet() -> None:
+        raise lab.NotDone("not yet")
+
+    rows = {"GR-MG": [], "random": []}
+    for seed in x.seeds:
+        rows["random"].append(x.row("random", seed, lambda: reports["random"]))
+        if done := x.row("GR-MG", seed, (lambda: reports["hurried expert"]) if seed == 0 else not_yet):
+            rows["GR-MG"].append(done)
+    assert x.complete(rows) == {"random": rows["random"]}
+    assert x.partial(rows) == {"GR-MG (seed 0)": [reports["hurried expert"]]}
+    x.write_chains("Probe", x.complete(rows), {}, {}, partial=(x.partial(rows), None))
+    md = (tmp_path / "results" / "probe.md").read_text()
+    table, later = md.split("rows not on every seed yet")
+    assert "GR-MG" not in table and "| GR-MG (seed 0) |" in later
+    assert json.loads((tmp_path / "results" / "probe.json").read_text())["partial_results"]["GR-MG (seed 0)"]

@@ -90,6 +90,7 @@ def main() -> None:
         {"data": sizes, "unseen_instructions": results["unseen"]},
         note="\n".join(words) if learnt else "",
         tasks=tasks,
+        partial=(x.partial(results["chains"]), x.partial(results["tasks"]) if x.scale.resets else None),
     )
 
 

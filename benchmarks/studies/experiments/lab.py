@@ -299,7 +299,8 @@ class Lab:
         done = json.loads(marker.read_text())
         if done["kind"] == "eval" and "report" not in done:  # a marker written before markers kept it
             done["report"] = self._report(out)
-        self.steps.append({**done, "label": label, "reused": True, **self.final_loss(out)})
+        if all(st.get("out") != str(out) for st in self.steps):  # once, however many seeds or rows share it
+            self.steps.append({**done, "label": label, "reused": True, **self.final_loss(out)})
         return done
 
     def final_loss(self, run: Path) -> dict:
@@ -396,6 +397,15 @@ class Lab:
     def complete(self, rows: dict[str, list]) -> dict[str, list]:
         """The rows with a result for every seed (those --table-only found all of)."""
         return {k: v for k, v in rows.items() if k not in self.missing}
+
+    def partial(self, rows: dict[str, list]) -> dict[str, list]:
+        """The rows that some seeds have run and others not yet, each named with the seeds it has:
+        what a table built over several sessions holds so far beside its complete rows."""
+        return {
+            f"{k} (seed {', '.join(str(s) for s in self.seeds if s not in self.missing[k])})": v
+            for k, v in rows.items()
+            if k in self.missing and v
+        }
 
     def _recipe_data(self, part: str) -> tuple[list[str], Path]:
         """The command and folder of the shipped default's `full` or `goalgen` data."""
@@ -714,6 +724,8 @@ class Lab:
         limits: bool = True,
     ) -> str:
         """The paragraph under a chain table at this experiment's scale, seeds and chain count."""
+        if not expected:
+            return "No learnt agent has run on every seed yet: there is nothing to compare.\n"
         n = self.scale.chains
         return chain_reading(rows, expected, n, len(self.seeds), self.scale_name, whose, tasks, limits)
 
@@ -725,14 +737,34 @@ class Lab:
         data: dict,
         note: str = "",
         tasks: dict[str, list[dict]] | None = None,
+        partial: tuple[dict[str, list[dict]], dict[str, list[dict]] | None] = ({}, None),
     ) -> None:
         """A chain experiment's report: the table with the paper's numbers (and `tasks`, the single
-        tasks on D, where the scale runs them), its reading, the settings."""
+        tasks on D, where the scale runs them), its reading, the settings; then `partial`'s chains and
+        tasks (`Lab.partial`), the rows not on every seed yet, in a table of their own that no reading
+        compares."""
         reading = self.reading(rows, list(paper), tasks=tasks)
+        chains, partial_tasks = partial
+        later = (
+            [
+                chain_table(
+                    chains, {}, where="on D, rows not on every seed yet: the seeds each has", tasks=partial_tasks
+                ),
+                "Not compared above: a row enters the table and its reading once every seed has run it.\n",
+            ]
+            if chains
+            else []
+        )
         self.write(
             title,
-            [chain_table(rows, paper, tasks=tasks), "## Reading\n", reading, *([note] if note else [])],
-            {**data, "paper_avg_len": paper, "results": rows, **({"tasks": tasks} if tasks is not None else {})},
+            [chain_table(rows, paper, tasks=tasks), "## Reading\n", reading, *([note] if note else []), *later],
+            {
+                **data,
+                "paper_avg_len": paper,
+                "results": rows,
+                **({"tasks": tasks} if tasks is not None else {}),
+                **({"partial_results": chains, "partial_tasks": partial_tasks} if chains else {}),
+            },
         )
 
     def budget(self) -> str:
