@@ -252,9 +252,8 @@ class Lab:
                 if st["kind"] == "eval":
                     _write(out, st["report"])
                 command = [renamed.get(a, a) for a in st.get("command", [])]
-                keep = {k: v for k, v in st.items() if k not in ("reused", "label")}
-                restored = {"label": st["label"], "command": command, "hashed": hashed, "restored": table.name}
-                _write(marker, {**keep, **restored, "out": str(out)})
+                keep = {k: v for k, v in st.items() if k != "reused"}
+                _write(marker, {**keep, "command": command, "hashed": hashed, "out": str(out), "restored": table.name})
                 count += 1
         return count
 
@@ -262,9 +261,10 @@ class Lab:
 
     def _step(self, kind: str, label: str, out: Path, argv: list, make: Callable[[], None] | None = None) -> dict:
         """Run `grmg <argv> --out <out>` (or `make()`, which fills the folder `out` from the paths in
-        `argv`) unless `out`'s marker says it ran; returns the marker. What an interrupted step left is
-        kept where the command continues from it: a training run's checkpoints (it resumes) and a data
-        folder's episodes (generation skips those already written)."""
+        `argv`) unless `out`'s marker says it ran; returns the marker, an evaluation's with its `report`
+        (`_report`). What an interrupted step left is kept where the command continues from it: a
+        training run's checkpoints (it resumes) and a data folder's episodes (generation skips those
+        already written)."""
         marker = out.with_name(out.name + ".done.json")
         if self.table_only:  # never waits: a step another invocation is running is not done yet
             if not marker.exists():
@@ -618,13 +618,8 @@ class Lab:
         argv += ["--plan", json.dumps(self.act_plan(seed)), "--workers", str(self.workers)]
         argv += ["--work", str(self._named("runs", f"act-s{seed}", argv))]  # its export and training
         out = self._named("evals", f"act-s{seed}", argv).with_suffix(".json")
-        self._step(
-            "eval",
-            f"LeRobot ACT: {s.act_minutes:g} min of lerobot-train, then tasks and chains, seed {seed}",
-            out,
-            argv,
-        )
-        runs = self._report(out)["act"]
+        label = f"LeRobot ACT: {s.act_minutes:g} min of lerobot-train, then tasks and chains, seed {seed}"
+        runs = self._step("eval", label, out, argv)["report"]["act"]
         return {"chains": runs["chains_D"], "tasks": runs["tasks_D"]}
 
     def _eval(
@@ -648,8 +643,7 @@ class Lab:
         argv += ["--instructions", str(instructions)] if instructions else []
         out = self._named("evals", f"{kind}-{agent}-s{seed}", argv).with_suffix(".json")
         unseen = ", unseen instructions" if instructions else ""
-        self._step("eval", f"{kind}: {name or agent}{unseen}, seed {seed}", out, argv)
-        return self._report(out)
+        return self._step("eval", f"{kind}: {name or agent}{unseen}, seed {seed}", out, argv)["report"]
 
     @staticmethod
     def _report(out: Path) -> dict:
@@ -678,13 +672,8 @@ class Lab:
             "--quiet",
         ]
         out = self._named("evals", f"goals-s{seed}", argv).with_suffix(".json")
-        self._step(
-            "eval",
-            f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}",
-            out,
-            argv,
-        )
-        return self._report(out)
+        label = f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}"
+        return self._step("eval", label, out, argv)["report"]
 
     def copy_current(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
         """The reference a goal generator must beat: the current frame itself as the goal. `grmg eval
