@@ -350,9 +350,12 @@ class Lab:
 
     def _command(self, label: str, command: list[str]) -> None:
         """Run `grmg ...` as this checkout's `python -m grmg.cli` (a script as `python SCRIPT`), one
-        torch thread; exits on failure."""
+        torch thread; exits on failure. The checkout leads PYTHONPATH so that a script imports this
+        checkout's grmg as `-m` does, installed or not (a script's own folder leads its sys.path)."""
         print(f"[{self.name}] {label}: {' '.join(command)}", flush=True)
+        path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        env["PYTHONPATH"] = path
         cmd = [sys.executable, *(["-m", "grmg.cli", *command[1:]] if command[0] == "grmg" else command)]
         proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         if proc.returncode != 0:
