@@ -64,19 +64,24 @@ def portable(data: object, *folders: str | Path) -> object:
     checkout or a path inside one rewritten from that folder's ``shown`` name: a run's checkpoints
     under a work folder outside the checkout become ``<work folder's name>/runs/...``, a file of the
     checkout its path in the checkout."""
+    return moved(data, {str(f): shown(f) for f in [*(Path(f).absolute() for f in folders), CHECKOUT]})
+
+
+def moved(data: object, moves: dict[str, str]) -> object:
+    """``data`` (JSON-like) with every string that is a folder of ``moves`` or a path inside one
+    rewritten into that folder's new name (``.``: relative to it); the first folder that matches wins."""
     if isinstance(data, dict):
-        return {k: portable(v, *folders) for k, v in data.items()}
+        return {k: moved(v, moves) for k, v in data.items()}
     if isinstance(data, list | tuple):
-        return [portable(v, *folders) for v in data]
+        return [moved(v, moves) for v in data]
     if not isinstance(data, str):
         return data
-    for folder in [*(Path(f).absolute() for f in folders), CHECKOUT]:
-        base, name = str(folder), shown(folder)
-        if data == base:
-            return name
-        if data.startswith(base + "/"):
-            rest = data[len(base) + 1 :]
-            return rest if name == "." else f"{name}/{rest}"
+    for old, new in moves.items():
+        if data == old:
+            return new
+        if data.startswith(old + "/"):
+            rest = data[len(old) + 1 :]
+            return rest if new == "." else f"{new}/{rest}"
     return data
 
 

@@ -49,7 +49,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))  # this checkout's grmg, not another install's
 sys.path.insert(0, str(ROOT / "benchmarks"))  # the shared report.py
-from report import portable  # noqa: E402
+from report import moved, portable  # noqa: E402
 from tables import (  # noqa: E402  (this folder's table module)
     CEILING,
     FLOOR,
@@ -210,20 +210,8 @@ class Lab:
         """The hash in a step's name: of what defines the step (its command), with paths in the work
         folder written from WORK and files of the checkout by their path in it, so that a step recorded
         in another work folder or checkout matches."""
-        here = self._moved(self._moved(hashed, str(self.work), "WORK"), str(ROOT), ".")
+        here = moved(hashed, {str(self.work): "WORK", str(ROOT): "."})
         return hashlib.sha1(json.dumps(here).encode()).hexdigest()[:10]
-
-    @staticmethod
-    def _moved(data: object, old: str, new: str) -> object:
-        """`data` (JSON-like) with every path in the folder `old` rewritten into the folder `new`."""
-        if isinstance(data, dict):
-            return {k: Lab._moved(v, old, new) for k, v in data.items()}
-        if isinstance(data, list | tuple):
-            return [Lab._moved(v, old, new) for v in data]
-        if isinstance(data, str) and (data == old or data.startswith(old + "/")):
-            rest = data[len(old) :]
-            return rest[1:] if new == "." and rest else new + rest
-        return data
 
     def restore(self) -> int:
         """Write into the work folder the markers of the finished steps that the committed tables at
@@ -239,7 +227,7 @@ class Lab:
             for st in data.get("steps", []):
                 if "out" not in st or "hashed" not in st:
                     continue  # the shipped default, or a step recorded before steps kept what they hash
-                st = self._moved(st, data["settings"]["work"], str(self.work))
+                st = moved(st, {data["settings"]["work"]: str(self.work)})
                 hashed = [renamed.get(a, a) if isinstance(a, str) else a for a in st["hashed"]]
                 old = Path(st["out"])
                 suffix = ".json" if old.name.endswith(".json") else ""
