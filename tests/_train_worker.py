@@ -1,6 +1,7 @@
 """The subprocess half of tests/test_train.py and tests/test_policy_ddp.py: a toy training run that
 SIGKILLs itself mid-step, or a toy or tiny-policy run as one rank under torchrun that saves the
-weights it ends with."""
+weights it ends with; and the task that signals itself mid-step (SIGKILL here, SIGINT or SIGTERM in
+the tests' own process)."""
 
 from __future__ import annotations
 
@@ -29,17 +30,19 @@ def toy_config(**overrides) -> TrainConfig:
     return TrainConfig(**(settings | overrides))
 
 
-class KilledMidStep(ToyRegression):
-    """Dies by SIGKILL inside the loss of step `kill_at` (1-based), like a crash or an OOM kill."""
+class SignalledMidStep(ToyRegression):
+    """Sends itself ``signals`` inside the loss of step ``at`` (1-based): SIGKILL as a crash or an OOM
+    kill does, SIGINT as Ctrl+C does, SIGTERM as a supervisor stopping it does."""
 
-    def __init__(self, kill_at: int, **kwargs):
+    def __init__(self, at: int, *signals: int, **kwargs):
         super().__init__(**kwargs)
-        self.kill_at, self.calls = kill_at, 0
+        self.at, self.signals, self.calls = at, signals, 0
 
     def loss(self, model, batch):
         self.calls += 1
-        if self.calls == self.kill_at:
-            os.kill(os.getpid(), signal.SIGKILL)
+        if self.calls == self.at:
+            for signum in self.signals:
+                os.kill(os.getpid(), signum)
         return super().loss(model, batch)
 
 
@@ -64,7 +67,7 @@ def main() -> None:
     if args.policy_data:
         task, config = policy_run(Path(args.policy_data), args.steps)
     elif args.kill_at:
-        task = KilledMidStep(args.kill_at, dropout=args.dropout)
+        task = SignalledMidStep(args.kill_at, signal.SIGKILL, dropout=args.dropout)
         config = toy_config(steps=args.steps, ckpt_every=args.ckpt_every)
     else:
         task = ToyRegression(dropout=args.dropout)

@@ -7,8 +7,11 @@ import argparse
 import dataclasses
 import json
 import math
+import os
+import signal
 import statistics
 import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -20,6 +23,7 @@ import tables
 from _task_reports import task_report
 
 from grmg.agents.baselines import RandomAgent
+from grmg.checkpoint import latest_checkpoint, step_dir
 from grmg.evaluation.chains import evaluate
 from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
@@ -304,3 +308,28 @@ def test_rows_some_seeds_have_not_run_yet_get_a_table_of_their_own(reports, tmp_
     table, later = md.split("rows not on every seed yet")
     assert "GR-MG" not in table and "| GR-MG (seed 0) |" in later
     assert json.loads((tmp_path / "results" / "probe.json").read_text())["partial_results"]["GR-MG (seed 0)"]
+
+
+def test_an_interrupted_lab_tells_its_training_step_to_stop_and_the_step_checkpoints(tmp_path, capsys) -> None:
+    """Ctrl+C (here a SIGINT to the lab alone) mid-step: the lab sends the step SIGTERM and waits, so
+    a training run checkpoints the step it reached instead of dying with the last periodic one."""
+    x = lab.Lab("probe", argparse.Namespace(scale="tiny", seeds=1, workers=1, work=tmp_path / "work"))
+    run = tmp_path / "run"
+    script = tmp_path / "train_toy.py"  # a script step, as `_program` runs one
+    script.write_text('import runpy\nrunpy.run_module("grmg.train.launch", run_name="__main__")\n')
+    argv = [str(script), "grmg.train.toy:ToyRegression", "--out", str(run), "--quiet", "--steps", "10000000"]
+    argv += ["--log-every", "1", "--ckpt-every", "1000000", "--batch-size", "4"]
+
+    def interrupt_once_it_trains() -> None:
+        while not ((run / "log.jsonl").is_file() and (run / "log.jsonl").read_text().count("\n")):
+            time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    with ThreadPoolExecutor(1) as pool:
+        pool.submit(interrupt_once_it_trains)
+        with pytest.raises(KeyboardInterrupt):
+            x._command("toy training", argv)
+    out = capsys.readouterr().out
+    step = int(latest_checkpoint(run, training=True).name.removeprefix("step_"))
+    assert "[probe] toy training: stopping ..." in out
+    assert f"stopped by SIGTERM at step {step} of 10000000; checkpoint {step_dir(run, step)}" in out

@@ -1,5 +1,6 @@
 """The shared training machinery on a real toy task: schedule, clipping, EMA, pickle-free checkpoints,
-atomic writes, data order, a resumed run after SIGKILL matching an uninterrupted one, and DDP."""
+atomic writes, data order, a resumed run after SIGKILL, SIGTERM or Ctrl+C matching an uninterrupted
+one, and DDP."""
 
 import json
 import os
@@ -7,19 +8,22 @@ import pickle
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import torch
-from _train_worker import toy_config
+from _train_worker import SignalledMidStep, toy_config
 from safetensors.torch import load_file
 from torch import nn
 
 from grmg.checkpoint import latest_checkpoint, load_checkpoint, save_model_checkpoint, step_dir
+from grmg.commands.fit import fit_or_exit
 from grmg.train import EMA, TrainConfig, Trainer
 from grmg.train.launch import main as launch_main
 from grmg.train.sampler import DataOrder, PositionDataset, StepBatchSampler
 from grmg.train.schedule import lr_multiplier, make_scheduler
+from grmg.train.stop import TrainingStopped
 from grmg.train.toy import ToyDataset, ToyRegression
 from grmg.train.trainer import make_optimizer, train_step
 from grmg.train.tree import load_tree, save_tree
@@ -228,6 +232,56 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, no_unpickli
     reference_opt = load_tree(step_dir(tmp_path / "ref", 20) / "train_state", "state")["optimizer"]["state"]
     for pid in reference_opt:
         assert_same_weights(resumed_opt[pid], reference_opt[pid], atol=1e-6)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_checkpoints_the_step_it_came_in_and_resume_matches(tmp_path, no_unpickling, signum):
+    reference = Trainer(ToyRegression(), toy_config(), tmp_path / "ref", progress=False).fit()
+    run, handlers = tmp_path / "run", {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    with pytest.raises(TrainingStopped) as stopped:
+        twice = (signum,) * (2 if signum == signal.SIGTERM else 1)  # a second SIGTERM changes nothing
+        Trainer(SignalledMidStep(13, *twice), toy_config(), run, progress=False).fit()
+    assert {s: signal.getsignal(s) for s in handlers} == handlers  # the loop's handlers are gone
+    e = stopped.value
+    assert (e.step, e.checkpoint, e.exit_code) == (13, step_dir(run, 13), 128 + signum)  # not step 10's
+    assert f"stopped by {signal.Signals(signum).name} at step 13 of 20" in str(e)
+    if signum == signal.SIGINT:  # a second Ctrl+C quits at once: here it came mid-step, before any save
+        run = tmp_path / "twice"
+        with pytest.raises(KeyboardInterrupt, match="second Ctrl"):
+            Trainer(SignalledMidStep(13, signum, signum), toy_config(), run, progress=False).fit()
+        assert latest_checkpoint(run, training=True) == step_dir(run, 10)
+    resumed = Trainer(ToyRegression(), toy_config(), run, progress=False).fit(resume=True)
+    assert resumed.step == 20
+    assert_same_weights(resumed.model.state_dict(), reference.model.state_dict(), atol=1e-6)
+    assert_same_weights(resumed.ema_model.state_dict(), reference.ema_model.state_dict(), atol=1e-6)
+
+
+def test_a_stopped_grmg_train_exits_with_the_signal_s_code_and_says_how_to_go_on(tmp_path, capsys):
+    run = tmp_path / "run"
+    with pytest.raises(SystemExit) as exited:
+        fit_or_exit("grmg train toy", SignalledMidStep(7, signal.SIGTERM), toy_config(), run, False, True)
+    assert exited.value.code == 143
+    err = capsys.readouterr().err
+    assert f"grmg train toy: stopped by SIGTERM at step 7 of 20; checkpoint {step_dir(run, 7)}; the same " in err
+    assert err.rstrip().endswith("with --resume continues from it")
+
+
+def test_sigterm_from_outside_stops_a_launched_run_with_its_exit_code(tmp_path):
+    """The command-line path: a run far from done, signalled by another process once it has logged a
+    step, exits 143 and names the checkpoint of the step it stopped at, whichever step that is."""
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "grmg.train.launch", "grmg.train.toy:ToyRegression", "--out", str(run), "--quiet"]
+    cmd += ["--steps", "10000000", "--log-every", "1", "--ckpt-every", "1000000", "--batch-size", "4"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    log = run / "log.jsonl"
+    while not (log.is_file() and log.read_text().count("\n")) and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    stopped_at = int(latest_checkpoint(run, training=True).name.removeprefix("step_"))
+    assert f"stopped by SIGTERM at step {stopped_at} of 10000000; checkpoint {step_dir(run, stopped_at)}" in err
+    assert stopped_at >= 1
 
 
 def test_ddp_two_processes_on_gloo_match_one_process(tmp_path, no_unpickling):

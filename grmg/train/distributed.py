@@ -64,6 +64,13 @@ def all_reduce_mean(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
     return values
 
 
+def all_reduce_max(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
+    if info.distributed:
+        values = values.clone()
+        dist.all_reduce(values, op=dist.ReduceOp.MAX)
+    return values
+
+
 def mean_over_ranks(values: torch.Tensor) -> torch.Tensor:
     """``all_reduce_mean`` over the current process group, whoever created it; the identity without
     one. For losses that must normalise by a global count (grmg/policy/losses.py)."""

@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from grmg.train.stop import TrainingStopped
     from grmg.train.trainer import Trainer
 
     args = build_parser().parse_args(argv)
@@ -65,7 +66,11 @@ def main(argv: list[str] | None = None) -> int:
         config = config_from_args(args)
     except (TypeError, ValueError) as e:
         raise SystemExit(f"bad training setting: {e}") from None
-    result = Trainer(task, config, args.out, progress=not args.quiet).fit(resume=args.resume)
+    try:
+        result = Trainer(task, config, args.out, progress=not args.quiet).fit(resume=args.resume)
+    except TrainingStopped as e:
+        print(f"{e}; --resume continues from it", file=sys.stderr)
+        return e.exit_code
     if result.rank == 0:
         print(f"trained {task.name} to step {result.step}; checkpoint {result.checkpoint}")
     return 0

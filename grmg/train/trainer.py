@@ -28,12 +28,13 @@ from tqdm import tqdm
 
 from grmg.checkpoint import CHECKPOINTS, latest_checkpoint, list_checkpoints, prune
 from grmg.train.config import TrainConfig
-from grmg.train.distributed import DistInfo, all_reduce_mean, barrier, init_distributed, shutdown
+from grmg.train.distributed import DistInfo, all_reduce_max, all_reduce_mean, barrier, init_distributed, shutdown
 from grmg.train.ema import EMA
 from grmg.train.resume import TrainingState, resume_newest, save_training_checkpoint
 from grmg.train.runlog import RunLog
 from grmg.train.sampler import PositionDataset, StepBatchSampler, derive_seed
 from grmg.train.schedule import make_scheduler
+from grmg.train.stop import StopSignals, TrainingStopped
 from grmg.train.task import TrainTask
 
 _INIT_STREAM, _STEP_STREAM = 0x1417, 0x57E9
@@ -44,6 +45,14 @@ def seed_all(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed & 0xFFFFFFFF)
     torch.manual_seed(seed)
+
+
+def _stop_signal(stop: StopSignals, info: DistInfo, device: torch.device) -> int | None:
+    """The signal that asked this run to stop, if any; under DDP the largest any rank got, so that
+    every rank stops at the same step."""
+    if not info.distributed:
+        return stop.requested
+    return int(all_reduce_max(torch.tensor([stop.requested or 0], device=device), info).item()) or None
 
 
 def unwrap(model: nn.Module) -> nn.Module:
@@ -170,7 +179,7 @@ class Trainer:
         )
         bar = tqdm(total=cfg.steps, initial=step, unit="step", disable=not (self.progress and info.is_main))
         interval = _Interval()
-        with bar:
+        with bar, StopSignals() as stop:
             for batch in loader:
                 seed_all(derive_seed(_STEP_STREAM, cfg.seed, step, info.rank))
                 batch = task.to_device(batch, device)
@@ -182,10 +191,16 @@ class Trainer:
                     self._log(info, step, out.lr, interval, bar)
                     interval = _Interval()
                 paused = time.perf_counter()  # checkpoints and samples do not count against samples/s
-                if info.is_main and (step % cfg.ckpt_every == 0 or step == cfg.steps):
+                periodic = step % cfg.ckpt_every == 0 or step == cfg.steps
+                if info.is_main and periodic:
                     self._checkpoint(step, parts, len(dataset), info.world_size)
                 if info.is_main and cfg.sample_every and (step % cfg.sample_every == 0 or step == cfg.steps):
                     task.sample(ema.model, step, self.run_dir / "samples")
+                if (signum := _stop_signal(stop, info, device)) is not None:
+                    if info.is_main and not periodic:
+                        self._checkpoint(step, parts, len(dataset), info.world_size)
+                    barrier(info)
+                    raise TrainingStopped(signum, step, cfg.steps, latest_checkpoint(self.run_dir))
                 interval.start += time.perf_counter() - paused
         barrier(info)
         return TrainResult(step, model, ema.model, latest_checkpoint(self.run_dir), self.run_dir, info.rank)

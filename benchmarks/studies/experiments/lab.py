@@ -39,6 +39,7 @@ import json
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -61,6 +62,8 @@ from tables import (  # noqa: E402  (this folder's table module)
     data_lines,
     markdown_table,
 )
+
+from grmg.signals import sigterm_as_interrupt  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parents[2] / "results" / "experiments"
 UNSEEN = Path(__file__).resolve().parent / "unseen_instructions.json"
@@ -152,6 +155,7 @@ def parse_args(doc: str) -> argparse.Namespace:
         "there yet is listed as not run yet)",
     )
     args = p.parse_args()
+    sigterm_as_interrupt()  # a SIGTERM stops it as Ctrl+C does: the running step is told to stop too (`_command`)
     if args.only is not None and args.table_only:
         p.error("--only runs one seed's steps and --table-only runs none: give one of them")
     if args.seeds < 1 or args.workers < 1:
@@ -345,9 +349,17 @@ class Lab:
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         env["PYTHONPATH"] = path
         cmd = [sys.executable, *(["-m", "grmg.cli", *command[1:]] if command[0] == "grmg" else command)]
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        with subprocess.Popen(
+            cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        ) as proc:
+            try:
+                output, _ = proc.communicate()
+            except KeyboardInterrupt:  # Ctrl+C, or SIGTERM (`parse_args`): a training step checkpoints its step
+                proc.send_signal(signal.SIGTERM)  # (a Ctrl+C reached it already, and this changes nothing)
+                print(f"[{self.name}] {label}: stopping ...\n{proc.communicate()[0][-3000:]}", flush=True)
+                raise
         if proc.returncode != 0:
-            raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{proc.stdout[-3000:]}")
+            raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{output[-3000:]}")
 
     def _named(self, folder: str, label: str, argv: list) -> Path:
         return self.work / folder / f"{label}-{self.key(argv)}"
