@@ -47,3 +47,16 @@ def test_settings_and_save_record_no_absolute_path(tmp_path: Path) -> None:
     report.save(tmp_path / "result", "# t\n", {"run": str(tmp_path / "runs" / "a")}, folders=(tmp_path,))
     saved = json.loads((tmp_path / "result.json").read_text())
     assert saved == {"run": f"{report.shown(tmp_path)}/runs/a"} and str(tmp_path) not in json.dumps(saved)
+
+
+def test_instruction_neighbours_finds_a_training_phrasing_itself_and_flags_another_task() -> None:
+    sys.path.insert(0, str(BENCHMARKS / "studies"))
+    from instruction_neighbours import neighbours
+
+    from grmg.sim.tasks import TASKS
+
+    own = TASKS["open_drawer"].instructions[0]
+    rows = neighbours({"open_drawer": own, "close_drawer": own})  # the second: another task's very words
+    assert rows[0]["nearest"] == own and rows[0]["nearest_task"] == "open_drawer"
+    assert rows[0]["cosine"] == rows[0]["own_task_cosine"] == 1.0
+    assert rows[1]["nearest_task"] == "open_drawer" and rows[1]["own_task_cosine"] < rows[1]["cosine"]
