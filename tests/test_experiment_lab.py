@@ -333,3 +333,14 @@ def test_an_interrupted_lab_tells_its_training_step_to_stop_and_the_step_checkpo
     step = int(latest_checkpoint(run, training=True).name.removeprefix("step_"))
     assert "[probe] toy training: stopping ..." in out
     assert f"stopped by SIGTERM at step {step} of 10000000; checkpoint {step_dir(run, step)}" in out
+
+
+def test_the_floor_caveat_is_written_only_when_every_learnt_agent_is_at_the_floor(reports) -> None:
+    """A learnt row far above the random agent is not 'at the random floor'; one level with it is."""
+    rows = {tables.CEILING: [reports["hurried expert"]], tables.FLOOR: [reports["random"]]}
+    caveat = "Chain success at the random floor says how small the run is"
+    above = tables.chain_reading({**rows, "learnt": [reports["hurried expert"]]}, ["learnt"], 4, 1, "tiny")
+    level = tables.chain_reading({**rows, "learnt": [reports["random"]]}, ["learnt"], 4, 1, "tiny")
+    assert reports["hurried expert"]["avg_len"] > reports["random"]["avg_len"] + 2 * tables.chain_se(reports["random"])
+    assert caveat not in above and "What limits it:" in above
+    assert caveat in level

@@ -282,6 +282,11 @@ def chain_reading(
         )
     )
     bound = {k: statistics.fmean(r["avg_len"] for r in rows[k]) for k in (CEILING, FLOOR)}
+    floor = (
+        " Chain success at the random floor says how small the run is, not which variant of the method is better."
+        if all(m - bound[FLOOR] <= 2 * se for m in means.values())
+        else ""
+    )
     return (
         f"{ordering(means, expected, whose=whose)} {chains} chains per agent and seed, {seeds} seed(s)"
         + (
@@ -293,10 +298,5 @@ def chain_reading(
         + (f" {versus_first(rows, expected, tasks)}" if len(expected) > 1 else "")
         + " On the same chains the scripted expert reaches "
         f"{bound[CEILING]:.2f} and the random agent {bound[FLOOR]:.2f}.{none}{solved}\n"
-        + (
-            f"\nWhat limits it: {LIMITS[scale]} Chain success at the random floor says how small the run "
-            "is, not which variant of the method is better.\n"
-            if limits
-            else ""
-        )
+        + (f"\nWhat limits it: {LIMITS[scale]}{floor}\n" if limits else "")
     )
