@@ -254,6 +254,8 @@ def test_a_stop_signal_checkpoints_the_step_it_came_in_and_resume_matches(tmp_pa
     assert resumed.step == 20
     assert_same_weights(resumed.model.state_dict(), reference.model.state_dict(), atol=1e-6)
     assert_same_weights(resumed.ema_model.state_dict(), reference.ema_model.state_dict(), atol=1e-6)
+    last = Trainer(SignalledMidStep(20, signum), toy_config(), tmp_path / "last", progress=False).fit()
+    assert last.step == 20  # a stop asked for in the last step: the run is done, not stopped
 
 
 def test_a_stopped_grmg_train_exits_with_the_signal_s_code_and_says_how_to_go_on(tmp_path, capsys):

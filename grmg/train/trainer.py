@@ -196,7 +196,7 @@ class Trainer:
                     self._checkpoint(step, parts, len(dataset), info.world_size)
                 if info.is_main and cfg.sample_every and (step % cfg.sample_every == 0 or step == cfg.steps):
                     task.sample(ema.model, step, self.run_dir / "samples")
-                if (signum := _stop_signal(stop, info, device)) is not None:
+                if step < cfg.steps and (signum := _stop_signal(stop, info, device)) is not None:  # else: done
                     if info.is_main and not periodic:
                         self._checkpoint(step, parts, len(dataset), info.world_size)
                     barrier(info)
