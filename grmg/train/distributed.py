@@ -56,19 +56,20 @@ def init_distributed(device_type: str) -> DistInfo:
     return DistInfo(rank, world_size, local_rank, owns_group=True)
 
 
-def all_reduce_mean(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
+def _all_reduce(values: torch.Tensor, info: DistInfo, op: dist.ReduceOp) -> torch.Tensor:
+    """``values`` reduced over the ranks with ``op`` (a copy; ``values`` itself without DDP)."""
     if info.distributed:
         values = values.clone()
-        dist.all_reduce(values, op=dist.ReduceOp.SUM)
-        values /= info.world_size
+        dist.all_reduce(values, op=op)
     return values
+
+
+def all_reduce_mean(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
+    return _all_reduce(values, info, dist.ReduceOp.SUM) / info.world_size if info.distributed else values
 
 
 def all_reduce_max(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
-    if info.distributed:
-        values = values.clone()
-        dist.all_reduce(values, op=dist.ReduceOp.MAX)
-    return values
+    return _all_reduce(values, info, dist.ReduceOp.MAX)
 
 
 def mean_over_ranks(values: torch.Tensor) -> torch.Tensor:
