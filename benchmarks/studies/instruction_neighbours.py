@@ -63,7 +63,8 @@ def main() -> None:
     wrong = [r for r in rows if r["nearest_task"] != r["task"]]
     headers = ["task", "given phrasing", "nearest training phrasing", "its task", "cosine", "best of own task"]
     table = [
-        [r["task"], r["given"], r["nearest"], "its own" if r not in wrong else f"**{r['nearest_task']}**",
+        [r["task"], r["given"], r["nearest"],
+         "its own" if r["nearest_task"] == r["task"] else f"**{r['nearest_task']}**",
          f"{r['cosine']:.2f}", f"{r['own_task_cosine']:.2f}"]
         for r in rows
     ]  # fmt: skip
