@@ -1,19 +1,34 @@
 """The subprocess half of tests/test_train.py and tests/test_policy_ddp.py: a toy training run that
 SIGKILLs itself mid-step, or a toy or tiny-policy run as one rank under torchrun that saves the
 weights it ends with; and the task that signals itself mid-step (SIGKILL here, SIGINT or SIGTERM in
-the tests' own process)."""
+the tests' own process), and a launched toy run that is still training whenever a test signals it."""
 
 from __future__ import annotations
 
 import argparse
 import os
 import signal
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 from safetensors.torch import save_file
 
 from grmg.train import TrainConfig, Trainer, TrainTask
 from grmg.train.toy import ToyRegression
+
+ENDLESS_STEPS = 10_000_000
+# `python -m grmg.train.launch` arguments (then --out RUN) for a toy run far from done that logs every
+# step and checkpoints only when it is stopped
+ENDLESS_TOY = ["grmg.train.toy:ToyRegression", "--quiet", "--steps", str(ENDLESS_STEPS), "--log-every", "1"]
+ENDLESS_TOY += ["--ckpt-every", str(ENDLESS_STEPS // 10), "--batch-size", "4"]
+
+
+def wait_until_logged(run: Path, running: Callable[[], bool] = lambda: True) -> None:
+    """Until the run in folder ``run`` has logged a step (its loop is running), or ``running()`` is False."""
+    log = run / "log.jsonl"
+    while running() and not (log.is_file() and log.read_text().count("\n")):
+        time.sleep(0.05)
 
 
 def toy_config(**overrides) -> TrainConfig:

@@ -11,7 +11,6 @@ import os
 import signal
 import statistics
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -21,6 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "stu
 import lab
 import tables
 from _task_reports import task_report
+from _train_worker import ENDLESS_STEPS, ENDLESS_TOY, wait_until_logged
 
 from grmg.agents.baselines import RandomAgent
 from grmg.checkpoint import latest_checkpoint, step_dir
@@ -317,12 +317,10 @@ def test_an_interrupted_lab_tells_its_training_step_to_stop_and_the_step_checkpo
     run = tmp_path / "run"
     script = tmp_path / "train_toy.py"  # a script step, as `_program` runs one
     script.write_text('import runpy\nrunpy.run_module("grmg.train.launch", run_name="__main__")\n')
-    argv = [str(script), "grmg.train.toy:ToyRegression", "--out", str(run), "--quiet", "--steps", "10000000"]
-    argv += ["--log-every", "1", "--ckpt-every", "1000000", "--batch-size", "4"]
+    argv = [str(script), *ENDLESS_TOY, "--out", str(run)]
 
     def interrupt_once_it_trains() -> None:
-        while not ((run / "log.jsonl").is_file() and (run / "log.jsonl").read_text().count("\n")):
-            time.sleep(0.05)
+        wait_until_logged(run)
         os.kill(os.getpid(), signal.SIGINT)
 
     with ThreadPoolExecutor(1) as pool:
@@ -332,7 +330,7 @@ def test_an_interrupted_lab_tells_its_training_step_to_stop_and_the_step_checkpo
     out = capsys.readouterr().out
     step = int(latest_checkpoint(run, training=True).name.removeprefix("step_"))
     assert "[probe] toy training: stopping ..." in out
-    assert f"stopped by SIGTERM at step {step} of 10000000; checkpoint {step_dir(run, step)}" in out
+    assert f"stopped by SIGTERM at step {step} of {ENDLESS_STEPS}; checkpoint {step_dir(run, step)}" in out
 
 
 def test_the_floor_caveat_is_written_only_when_every_learnt_agent_is_at_the_floor(reports) -> None:

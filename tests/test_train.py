@@ -8,12 +8,11 @@ import pickle
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import torch
-from _train_worker import SignalledMidStep, toy_config
+from _train_worker import ENDLESS_STEPS, ENDLESS_TOY, SignalledMidStep, toy_config, wait_until_logged
 from safetensors.torch import load_file
 from torch import nn
 
@@ -272,17 +271,14 @@ def test_sigterm_from_outside_stops_a_launched_run_with_its_exit_code(tmp_path):
     """The command-line path: a run far from done, signalled by another process once it has logged a
     step, exits 143 and names the checkpoint of the step it stopped at, whichever step that is."""
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "grmg.train.launch", "grmg.train.toy:ToyRegression", "--out", str(run), "--quiet"]
-    cmd += ["--steps", "10000000", "--log-every", "1", "--ckpt-every", "1000000", "--batch-size", "4"]
+    cmd = [sys.executable, "-m", "grmg.train.launch", *ENDLESS_TOY, "--out", str(run)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE, text=True)
-    log = run / "log.jsonl"
-    while not (log.is_file() and log.read_text().count("\n")) and proc.poll() is None:
-        time.sleep(0.05)
+    wait_until_logged(run, lambda: proc.poll() is None)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
     stopped_at = int(latest_checkpoint(run, training=True).name.removeprefix("step_"))
-    assert f"stopped by SIGTERM at step {stopped_at} of 10000000; checkpoint {step_dir(run, stopped_at)}" in err
+    assert f"stopped by SIGTERM at step {stopped_at} of {ENDLESS_STEPS}; checkpoint {step_dir(run, stopped_at)}" in err
     assert stopped_at >= 1
 
 
