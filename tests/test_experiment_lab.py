@@ -193,6 +193,23 @@ def test_a_run_of_one_seed_writes_no_table(reports, tmp_path, monkeypatch) -> No
     assert not (tmp_path / "results").exists()
 
 
+def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(tmp_path, monkeypatch, capsys) -> None:
+    def parse(*argv: str, rows: bool = True) -> argparse.Namespace:
+        monkeypatch.setattr(sys, "argv", ["table.py", "--work", str(tmp_path), *argv])
+        return lab.parse_args("probe", rows=rows)
+
+    args = parse("--only", "1", "--seeds", "2", "--row", "c", "--row", "a")
+    x = lab.Lab("probe", args)
+    assert x.rows(["a", "b", "c"]) == ["a", "c"]
+    with pytest.raises(SystemExit, match="--row 'c' is not a row of this table"):
+        x.rows(["a", "b"])
+    assert lab.Lab("probe", parse("--only", "0")).rows(["a", "b"]) == ["a", "b"]
+    for argv, rows in [(("--row", "a"), True), (("--only", "0", "--row", "a"), False)]:
+        with pytest.raises(SystemExit):  # without --only a table would lose the rows left out; a table without rows
+            parse(*argv, rows=rows)
+    assert "--row needs --only" in capsys.readouterr().err
+
+
 def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")

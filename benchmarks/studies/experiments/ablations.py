@@ -62,14 +62,14 @@ def evaluate(x: lab.Lab, label: str, full, seed: int) -> dict[str, dict | None]:
 
 
 def main() -> None:
-    x = lab.Lab("ablations", lab.parse_args(__doc__))
+    x = lab.Lab("ablations", lab.parse_args(__doc__, rows=True))
     agents = [*PAPER, *([ACT] if x.scale.act_minutes else []), *FIXED]
     results: dict[str, dict[str, list[dict]]] = {part: {k: [] for k in agents} for part in PARTS}
     sizes = {}
     for seed in x.seeds:
         full = x.data("full", seed)
         sizes[seed] = {"train (A-C)": x.sizes(full)}
-        for label in (k for k in ORDER if k in agents):
+        for label in x.rows([k for k in ORDER if k in agents]):
             if done := x.row(label, seed, evaluate, x, label, full, seed):
                 for part, report in done.items():
                     if report is not None:

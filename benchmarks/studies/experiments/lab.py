@@ -123,7 +123,9 @@ ACT_FLAGS += ["--lerobot-arg=--policy.dim_model=256", "--lerobot-arg=--policy.di
 MAX_STEPS = 150  # control steps per task: `grmg eval`'s default, which every evaluation here uses
 
 
-def parse_args(doc: str) -> argparse.Namespace:
+def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
+    """The options every table takes; `rows`: the table is built row by row (`Lab.rows`), so --row
+    can pick some of them."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scale", choices=sorted(SCALES), default="tiny", help=SCALE_HELP + " (default tiny)")
     p.add_argument("--seeds", type=int, default=1, help="independent repetitions: new data, init and chains")
@@ -141,6 +143,14 @@ def parse_args(doc: str) -> argparse.Namespace:
         help="run only this seed's steps and write no table (another invocation on the same --work may run "
         "another seed meanwhile); a run without --only then reuses them and writes the table",
     )
+    if rows:
+        p.add_argument(
+            "--row",
+            action="append",
+            metavar="LABEL",
+            help="with --only: run only this row's steps, as the table names it (repeat for several): a "
+            "session too short for the next row in the order can run a later one",
+        )
     p.add_argument(
         "--from-results",
         action="store_true",
@@ -158,6 +168,8 @@ def parse_args(doc: str) -> argparse.Namespace:
     sigterm_as_interrupt()  # a SIGTERM stops it as Ctrl+C does: the running step is told to stop too (`_command`)
     if args.only is not None and args.table_only:
         p.error("--only runs one seed's steps and --table-only runs none: give one of them")
+    if getattr(args, "row", None) and args.only is None:
+        p.error("--row needs --only: a table written from some rows would leave the others out")
     if args.seeds < 1 or args.workers < 1:
         p.error("--seeds and --workers must be at least 1")
     if args.only is not None and not 0 <= args.only < args.seeds:
@@ -200,6 +212,7 @@ class Lab:
         if self.only is not None:
             self.seeds = [self.only]
         self.table_only = getattr(args, "table_only", False)
+        self.only_rows: list[str] | None = getattr(args, "row", None)
         self.missing: dict[str, list[int]] = {}  # under --table-only: row -> seeds whose steps are not all done
         self.work = args.work.resolve()
         self.work.mkdir(parents=True, exist_ok=True)
@@ -387,6 +400,14 @@ class Lab:
         out = self._named("data", f"{part}-s{seed}", argv)
         self._step("data", f"data {part} seed {seed}", out, argv)
         return out
+
+    def rows(self, labels: list[str]) -> list[str]:
+        """The rows of `labels` to build, in their order: those --row names (all without it)."""
+        if self.only_rows is None:
+            return labels
+        if unknown := [k for k in self.only_rows if k not in labels]:
+            raise SystemExit(f"[{self.name}] --row {unknown[0]!r} is not a row of this table: one of {labels}")
+        return [k for k in labels if k in self.only_rows]
 
     def row(self, label: str, seed: int, build, *args):
         """build(*args); under --table-only None where one of its steps is not done yet, the row then

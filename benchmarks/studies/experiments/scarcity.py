@@ -55,7 +55,7 @@ def evaluate(x: lab.Lab, label: str, seed: int) -> tuple[dict, dict | None, floa
 
 
 def main() -> None:
-    x = lab.Lab("scarcity", lab.parse_args(__doc__))
+    x = lab.Lab("scarcity", lab.parse_args(__doc__, rows=True))
     rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, *BOUNDS]}
     tasks: dict[str, list[dict]] = {k: [] for k in rows}
     losses: dict[str, list[float | None]] = {k: [] for k in PAPER}
@@ -65,7 +65,7 @@ def main() -> None:
         tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
         sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
         sizes[seed]["hand"] = x.sizes(hand)
-        for label in [WITHOUT, WITH, *BOUNDS, FULL]:  # the cheapest first
+        for label in x.rows([WITHOUT, WITH, *BOUNDS, FULL]):  # the cheapest first
             if done := x.row(label, seed, evaluate, x, label, seed):
                 rows[label].append(done[0])
                 tasks[label].append(done[1])
