@@ -8,6 +8,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import signal
 import statistics
 import sys
@@ -269,6 +270,35 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     part = again.compose("part", [moved])  # a step not recorded yet needs it: it is made now, then used
     assert len(list(moved.glob("*.mcap"))) == 2 and len(list(part.glob("*.mcap"))) == 2
     assert [st["reused"] for st in again.steps] == [True, False, False]  # the data made again, then the links
+
+
+def test_a_recorded_step_made_again_and_stopped_midway_is_finished_not_reused(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+
+    def args(work: str) -> argparse.Namespace:
+        return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, from_results=True)
+
+    first = lab.Lab("probe", args("a"))
+    full = first.data("full", 0)
+    first.write("Probe", ["text"], {"results": {}})
+    episodes = sorted(full.glob("*.mcap"))
+
+    def stopped_remake(work: str) -> tuple[lab.Lab, Path]:
+        """A lab on a new folder whose remake of the recorded data was killed after one episode."""
+        x = lab.Lab("probe", args(work))
+        moved = x.data("full", 0)  # recorded, not made: nothing needs it yet
+        moved.mkdir()
+        shutil.copy(episodes[0], moved)
+        return x, moved
+
+    _, moved = stopped_remake("b")  # another invocation then asks for the data itself
+    again = lab.Lab("probe", args("b"))
+    assert again.data("full", 0) == moved and again.steps[-1]["resumed"] and not again.steps[-1]["reused"]
+    assert len(list(moved.glob("*.mcap"))) == 2 and not lab._restored(moved.with_name(moved.name + ".done.json"))
+    x, moved = stopped_remake("c")  # the invocation that found it recorded needs it for a later step
+    part = x.compose("part", [moved])
+    assert len(list(moved.glob("*.mcap"))) == 2 and len(list(part.glob("*.mcap"))) == 2
 
 
 def test_the_act_row_is_planned_on_the_single_tasks_and_chains_of_every_other_agent_of_its_seed(

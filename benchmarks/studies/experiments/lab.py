@@ -197,6 +197,12 @@ def final_loss(run: Path) -> dict:
     return {"first_loss": round(losses[0], 4), "final_loss": round(losses[-1], 4)} if losses else {}
 
 
+def _restored(marker: Path) -> bool:
+    """Whether a step's marker is one `Lab.restore` wrote: the step ran elsewhere, and whatever of its
+    output is here is a remake (`Lab._need`) not finished yet (a finished one writes its own marker)."""
+    return "restored" in json.loads(marker.read_text())
+
+
 def _short(run: Path) -> str:
     """A run folder's name without its hash: what the step tables show."""
     return run.name.rsplit("-", 1)[0]
@@ -280,7 +286,9 @@ class Lab:
             if marker.exists() and (out.exists() or kind != "eval"):
                 if not out.exists():  # recorded elsewhere (--from-results): made again if a step needs it
                     self._pending[str(out)] = lambda: self._run(kind, label, out, argv, marker, make)
-                return self._reuse(label, out, marker)
+                    return self._reuse(label, out, marker)
+                if kind == "eval" or not _restored(marker):  # else a remake (`_need`) stopped midway: it goes on
+                    return self._reuse(label, out, marker)
             return self._run(kind, label, out, argv, marker, make)
 
     @contextlib.contextmanager
@@ -295,7 +303,7 @@ class Lab:
         for path in map(str, inputs):
             if make := self._pending.pop(path, None):
                 with self._locked(Path(path)):
-                    if Path(path).exists():  # another invocation made it meanwhile
+                    if Path(path).exists() and not _restored(Path(path + ".done.json")):  # made meanwhile
                         continue
                     self.steps = [st for st in self.steps if st.get("out") != path]  # its reuse: now it runs
                     make()
