@@ -1,11 +1,14 @@
 """Goal generator speed on this machine: training samples/s and milliseconds per generated goal image.
 
-    python benchmarks/speed/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N] [--out STEM] [--quick]
+    python benchmarks/speed/goalgen_speed.py [--configs tiny,cpu,gpu] [--steps 5] [--threads N[,M..]] [--out STEM]
+        [--quick]
 
 Training is timed on random tensors of the configuration's resolution with real prompt embeddings
 (a full AdamW step: forward, backward, clipping, update), after one warm-up step. Generation is
 ``GoalGenerator.generate`` with the configuration's sampler and step count, for one image and for a
-batch of 8 (per-image time reported). Writes benchmarks/results/goalgen_speed.{md,json} unless --out
+batch of 8 (per-image time reported). With several ``--threads`` counts, training is timed at each in
+the same process, as a ratio to the first (what ``--threads`` of the paper tables' lab buys); generation
+at the first. Writes benchmarks/results/goalgen_speed.{md,json} unless --out
 says otherwise.
 """
 
@@ -61,38 +64,55 @@ def generate_ms(name: str, batch: int, repeats: int) -> float:
     return 1000 * (time.perf_counter() - t0) / (repeats * batch)
 
 
+def by_threads(row: dict, n: int) -> str:
+    """A training rate at `n` threads and its ratio to the first count's, for the table."""
+    rates = row["train_samples_per_s_by_threads"]
+    return f"{rates[str(n)]:.1f} (x{rates[str(n)] / next(iter(rates.values())):.2f})"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--configs", default="tiny,cpu,gpu")
     parser.add_argument("--steps", type=int, default=5, help="timed training steps per configuration")
     # One thread by default: on this 2-core machine two threads were often far slower under any other load.
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--threads", default="1", help="torch thread counts, comma-separated: training timed at each (default 1)"
+    )
     add_out_option(parser, RESULTS / "goalgen_speed")
     # --quick leaves gpu out: on two loaded cores its warm-up, one step and a few 128 px goals ran past 5 min.
     args = parse_args(parser, quick={"steps": 2, "configs": "tiny,cpu"})
-    torch.set_num_threads(args.threads)
+    counts = [int(n) for n in args.threads.split(",")]
+    torch.set_num_threads(counts[0])
     batches = {"tiny": 8, "cpu": 16, "gpu": 8}
     rows = {}
     for name in args.configs.split(","):
         cfg = get_config(name)
         params = sum(p.numel() for p in GoalDiffusion(cfg).parameters())
+        rates = {}
+        for n in counts:
+            torch.set_num_threads(n)
+            rates[str(n)] = train_rate(name, batches[name], args.steps)
+        torch.set_num_threads(counts[0])
         rows[name] = {
             "image_size": cfg.image_size,
             "params_m": params / 1e6,
             "train_batch": batches[name],
-            "train_samples_per_s": train_rate(name, batches[name], args.steps),
+            "train_samples_per_s": rates[str(counts[0])],
             "sampler": f"{cfg.sampler} x{cfg.sample_steps}",
             "ms_per_goal_batch1": generate_ms(name, 1, 2),
             "ms_per_goal_batch8": generate_ms(name, 8, 1),
+            **({"train_samples_per_s_by_threads": rates} if len(counts) > 1 else {}),
         }
         print(name, rows[name], flush=True)
     table = [
         [name, str(r["image_size"]), f"{r['params_m']:.2f}", f"{r['train_samples_per_s']:.1f} ({r['train_batch']})",
          r["sampler"], f"{r['ms_per_goal_batch1']:.0f}", f"{r['ms_per_goal_batch8']:.0f}"]
+        + [by_threads(r, n) for n in counts[1:]]
         for name, r in rows.items()
     ]  # fmt: skip
     headers = ["config", "px", "params (M)", "train samples/s (batch)", "sampler", "ms/goal, batch 1", "ms/goal, b8"]
-    md = markdown_table(f"Goal generator speed (CPU, {args.threads} threads)", headers, table)
+    headers += [f"train samples/s at {n} threads (x {counts[0]})" for n in counts[1:]]
+    md = markdown_table(f"Goal generator speed (CPU, {counts[0]} threads)", headers, table)
     save(args.out, md, {"settings": settings(args), "rows": rows})
 
 
