@@ -186,6 +186,27 @@ def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypa
     assert len(now) == 2 and len(kept) == 1 and all(first[n] == now[n] for n in kept)
 
 
+def test_training_steps_run_with_the_threads_asked_and_the_table_says_so(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    x = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / "w", threads=2))
+    run = x.goalgen(x.data("full", 0), 0)
+    assert [lab.threads(st) for st in x.steps] == [1, 2] and x.steps[1]["threads"] == 2  # data, then training
+    script = tmp_path / "threads.py"
+    script.write_text("import os, sys; open(sys.argv[1], 'w').write(os.environ['OMP_NUM_THREADS'])")
+    x._command("probe", [str(script), str(tmp_path / "seen")], x.threads)
+    assert (tmp_path / "seen").read_text() == "2"
+    x.write("Probe", ["text"], {})
+    md, data = (
+        (tmp_path / "results" / "probe.md").read_text(),
+        json.loads((tmp_path / "results" / "probe.json").read_text()),
+    )
+    assert data["settings"]["omp_num_threads"] == [1, 2] and "Some training steps ran with 2" in md
+    assert md.count(" (2 threads) |") == 1 and run.name.startswith("goalgen")
+    again = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / "w", threads=1))
+    assert again.goalgen(again.data("full", 0), 0) == run and lab.threads(again.steps[1]) == 2  # reused as it ran
+
+
 def test_a_run_of_one_seed_writes_no_table(reports, tmp_path, monkeypatch) -> None:
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
     x = lab.Lab("probe", argparse.Namespace(scale="tiny", seeds=2, workers=1, work=tmp_path / "w", only=1))

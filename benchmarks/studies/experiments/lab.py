@@ -2,11 +2,12 @@
 the JSON / Markdown report.
 
 Every step is a `python -m grmg.cli ...` subprocess (the same commands a user runs), with
-OMP_NUM_THREADS=1. Its output (a recordings folder, a run folder, an eval JSON) lives in the work
-folder under a name that carries a hash of its command line, next to a `<name>.done.json` marker
-holding the command and its wall time. A step whose marker exists is reused, so a killed experiment
-loses at most the step it was in, and the four scripts share what they have in common (the
-fully-annotated A-C data, the GR-MG goal generator, the GR-MG policy) when they use one work folder.
+OMP_NUM_THREADS=1 (a training step: `--threads`, recorded in its marker). Its output (a recordings
+folder, a run folder, an eval JSON) lives in the work folder under a name that carries a hash of its
+command line, next to a `<name>.done.json` marker holding the command and its wall time. A step
+whose marker exists is reused, so a killed experiment loses at most the step it was in, and the four
+scripts share what they have in common (the fully-annotated A-C data, the GR-MG goal generator, the
+GR-MG policy) when they use one work folder.
 A training run killed midway continues from its newest checkpoint with `--resume`.
 
 A work folder is not the only place a finished step lives: every table's JSON lists its steps with
@@ -137,6 +138,15 @@ def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
     )
     p.add_argument("--workers", type=int, default=1, help="chain evaluation processes (default 1)")
     p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads of each training step this invocation runs (default 1). A step's name does not "
+        "depend on it, so a run stopped at one count resumes at another; each step records its own, and "
+        "the table says where it was not 1. 2 on an otherwise idle two-core machine: a goal generator "
+        "trains 1.73x as fast (results/goalgen_speed_threads.md)",
+    )
+    p.add_argument(
         "--only",
         type=int,
         metavar="SEED",
@@ -170,8 +180,8 @@ def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
         p.error("--only runs one seed's steps and --table-only runs none: give one of them")
     if getattr(args, "row", None) and args.only is None:
         p.error("--row needs --only: a table written from some rows would leave the others out")
-    if args.seeds < 1 or args.workers < 1:
-        p.error("--seeds and --workers must be at least 1")
+    if args.seeds < 1 or args.workers < 1 or args.threads < 1:
+        p.error("--seeds, --workers and --threads must be at least 1")
     if args.only is not None and not 0 <= args.only < args.seeds:
         p.error(f"--only {args.only} is not one of the seeds 0..{args.seeds - 1}")
     return args
@@ -197,6 +207,11 @@ def final_loss(run: Path) -> dict:
     return {"first_loss": round(losses[0], 4), "final_loss": round(losses[-1], 4)} if losses else {}
 
 
+def threads(step: dict) -> int:
+    """The torch threads a step's marker says it ran with (1 for one recorded before markers said)."""
+    return step.get("threads", 1)
+
+
 def _restored(marker: Path) -> bool:
     """Whether a step's marker is one `Lab.restore` wrote: the step ran elsewhere, and whatever of its
     output is here is a remake (`Lab._need`) not finished yet (a finished one writes its own marker)."""
@@ -214,6 +229,7 @@ class Lab:
     def __init__(self, name: str, args: argparse.Namespace) -> None:
         self.name, self.scale_name, self.scale = name, args.scale, SCALES[args.scale]
         self.seeds, self.workers = list(range(args.seeds)), args.workers
+        self.threads: int = getattr(args, "threads", 1)  # of a training step (evaluations set their own)
         self.only = getattr(args, "only", None)
         if self.only is not None:
             self.seeds = [self.only]
@@ -334,7 +350,8 @@ class Lab:
         t0 = time.perf_counter()
         if make is None:
             again = ["--resume"] if resume and kind == "train" else []  # data generation skips what is there itself
-            self._command(label, [*self._program(argv), "--out", str(out), *again])
+            threads = self.threads if kind == "train" else 1
+            self._command(label, [*self._program(argv), "--out", str(out), *again], threads)
         else:
             out.mkdir(parents=True)
             make()
@@ -347,6 +364,7 @@ class Lab:
             "hashed": argv,
             "wall_s": round(wall, 1),
             "resumed": resume,
+            **({"threads": self.threads} if kind == "train" else {}),
             **final_loss(out),
             **({"sizes": self.sizes(out)} if kind == "data" else {}),
             **({"report": self._report(out)} if kind == "eval" else {}),
@@ -361,13 +379,14 @@ class Lab:
         """A step's command: `grmg <argv>`, or for a script of this checkout (`*.py`) the script's."""
         return argv if argv[0].endswith(".py") else ["grmg", *argv]
 
-    def _command(self, label: str, command: list[str]) -> None:
-        """Run `grmg ...` as this checkout's `python -m grmg.cli` (a script as `python SCRIPT`), one
-        torch thread; exits on failure. The checkout leads PYTHONPATH so that a script imports this
-        checkout's grmg as `-m` does, installed or not (a script's own folder leads its sys.path)."""
+    def _command(self, label: str, command: list[str], threads: int = 1) -> None:
+        """Run `grmg ...` as this checkout's `python -m grmg.cli` (a script as `python SCRIPT`) with
+        `threads` torch threads; exits on failure. The checkout leads PYTHONPATH so that a script
+        imports this checkout's grmg as `-m` does, installed or not (a script's own folder leads its
+        sys.path)."""
         print(f"[{self.name}] {label}: {' '.join(command)}", flush=True)
         path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         env["PYTHONPATH"] = path
         cmd = [sys.executable, *(["-m", "grmg.cli", *command[1:]] if command[0] == "grmg" else command)]
         with subprocess.Popen(
@@ -731,7 +750,7 @@ class Lab:
             "seeds": self.seeds,
             "work": str(self.work),
             "workers": self.workers,
-            "omp_num_threads": 1,
+            "omp_num_threads": sorted({threads(st) for st in self.steps} or {1}),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)",
             "python": platform.python_version(),
         }
@@ -799,6 +818,18 @@ class Lab:
             )
         return f"goal generator {s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps"
 
+    def threads_line(self) -> str:
+        """How many torch threads the steps ran with, for the settings line."""
+        cores = f"on {os.cpu_count()} shared cores, other jobs beside it."
+        more = sorted({threads(st) for st in self.steps} - {1})
+        if not more:
+            return f"One torch thread per process (OMP_NUM_THREADS=1) {cores}"
+        return (
+            f"One torch thread per process {cores} Some training steps ran with {' or '.join(map(str, more))} "
+            "(their wall time in the steps table says so): a thread count changes their speed and float "
+            "rounding, not their recipe."
+        )
+
     def write(self, title: str, sections: list[str], data: dict) -> None:
         """Print and save results/experiments/<name>.md and .json with the settings, every step's
         command and wall time, and the total wall time of this invocation (nothing under --only)."""
@@ -816,8 +847,7 @@ class Lab:
             f"Scale `{self.scale_name}`: {s.model} models, {s.image_size} px cameras, seeds {self.seeds}, "
             f"{s.chains} chains of 5 on D per agent and seed"
             + (f", {s.resets} resets per task of single tasks on D" if s.resets else "")
-            + f", {self.budget()}, {s.goal_samples} goal images per score. One torch thread per process "
-            f"(OMP_NUM_THREADS=1) on {os.cpu_count()} shared cores, other jobs beside it.\n",
+            + f", {self.budget()}, {s.goal_samples} goal images per score. {self.threads_line()}\n",
             *data_lines(data.get("data", {})),
             *(
                 [
@@ -837,7 +867,7 @@ class Lab:
                 [
                     [
                         st["label"],
-                        f"{st['wall_s']:.0f}",
+                        f"{st['wall_s']:.0f}" + (f" ({threads(st)} threads)" if threads(st) != 1 else ""),
                         "yes" if st["reused"] else "",
                         f"{st['first_loss']} -> {st['final_loss']}" if "final_loss" in st else "",
                     ]
