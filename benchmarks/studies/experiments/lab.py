@@ -350,8 +350,9 @@ class Lab:
         t0 = time.perf_counter()
         if make is None:
             again = ["--resume"] if resume and kind == "train" else []  # data generation skips what is there itself
-            threads = self.threads if kind == "train" else 1
-            self._command(label, [*self._program(argv), "--out", str(out), *again], threads)
+            self._command(
+                label, [*self._program(argv), "--out", str(out), *again], self.threads if kind == "train" else 1
+            )
         else:
             out.mkdir(parents=True)
             make()
