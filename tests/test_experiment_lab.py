@@ -181,6 +181,7 @@ def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypa
     again = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))
     assert again.data("full", 0) == folder
     assert again.steps[0]["resumed"] and not again.steps[0]["reused"]
+    assert lab.wall_cell(again.steps[0]).endswith(" (the resumed part only)")  # its earlier part is not timed
     now = {p.name: p.stat().st_ino for p in folder.glob("*.mcap")}
     kept = set(first) & set(now)
     assert len(now) == 2 and len(kept) == 1 and all(first[n] == now[n] for n in kept)
@@ -232,7 +233,7 @@ def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(tmp_pat
     assert "--row needs --only" in capsys.readouterr().err
 
 
-def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_path, monkeypatch) -> None:
+def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
     args = argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / "w", only=None, table_only=True)
@@ -241,6 +242,7 @@ def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_pat
         x.data("full", 0)
     assert not list((tmp_path / "w").glob("data/*/*.mcap"))  # nothing generated
     assert x.row("GR-MG", 0, x.data, "full", 0) is None and x.missing == {"GR-MG": [0]}
+    assert "GR-MG, seed 0: not run yet; its next step is 'data full seed 0'" in capsys.readouterr().out
     assert x.row("random", 0, lambda: reports["random"]) is reports["random"]
     assert x.complete({"GR-MG": [], "random": [reports["random"]]}) == {"random": [reports["random"]]}
     x.write("Probe", ["text"], {"results": {}})
@@ -362,7 +364,7 @@ def test_rows_some_seeds_have_not_run_yet_get_a_table_of_their_own(reports, tmp_
     x = lab.Lab("probe", args)
 
     def not_yet() -> None:
-        raise lab.NotDone("not yet")
+        raise lab.NotDone("not yet", "policy seed 1")
 
     rows = {"GR-MG": [], "random": []}
     for seed in x.seeds:

@@ -190,6 +190,10 @@ def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
 class NotDone(SystemExit):
     """A step that --table-only found missing from the work folder (uncaught, a one-line exit)."""
 
+    def __init__(self, message: str, step: str) -> None:
+        super().__init__(message)
+        self.step = step  # its label: what `Lab.row` says its row runs next
+
 
 def _write(path: Path, data: dict) -> None:
     """JSON written whole or not at all (a marker another invocation may be reading)."""
@@ -210,6 +214,16 @@ def final_loss(run: Path) -> dict:
 def threads(step: dict) -> int:
     """The torch threads a step's marker says it ran with (1 for one recorded before markers said)."""
     return step.get("threads", 1)
+
+
+def wall_cell(step: dict) -> str:
+    """A step's wall time for the steps table, saying where it is not one whole run at one thread."""
+    notes = []
+    if threads(step) != 1:
+        notes.append(f"{threads(step)} threads")
+    if step.get("resumed"):
+        notes.append("the resumed part only")
+    return f"{step['wall_s']:.0f}" + (f" ({', '.join(notes)})" if notes else "")
 
 
 def _restored(marker: Path) -> bool:
@@ -295,7 +309,7 @@ class Lab:
         marker = out.with_name(out.name + ".done.json")
         if self.table_only:  # never waits: a step another invocation is running is not done yet
             if not marker.exists():
-                raise NotDone(f"[{self.name}] --table-only: step {label!r} is not in {self.work} yet")
+                raise NotDone(f"[{self.name}] --table-only: step {label!r} is not in {self.work} yet", label)
             return self._reuse(label, out, marker)
         out.parent.mkdir(parents=True, exist_ok=True)
         with self._locked(out):
@@ -439,11 +453,13 @@ class Lab:
 
     def row(self, label: str, seed: int, build, *args):
         """build(*args); under --table-only None where one of its steps is not done yet, the row then
-        being left out of the table and listed as not run yet (`complete` says which rows are)."""
+        being left out of the table and listed as not run yet (`complete` says which rows are), and
+        the first such step printed: what a run of the row would start with."""
         try:
             return build(*args)
-        except NotDone:
+        except NotDone as e:
             self.missing.setdefault(label, []).append(seed)
+            print(f"[{self.name}] {label}, seed {seed}: not run yet; its next step is {e.step!r}", flush=True)
             return None
 
     def complete(self, rows: dict[str, list]) -> dict[str, list]:
@@ -868,7 +884,7 @@ class Lab:
                 [
                     [
                         st["label"],
-                        f"{st['wall_s']:.0f}" + (f" ({threads(st)} threads)" if threads(st) != 1 else ""),
+                        wall_cell(st),
                         "yes" if st["reused"] else "",
                         f"{st['first_loss']} -> {st['final_loss']}" if "final_loss" in st else "",
                     ]
