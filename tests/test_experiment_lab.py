@@ -223,10 +223,11 @@ def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(tmp_pat
 
     args = parse("--only", "1", "--seeds", "2", "--row", "c", "--row", "a")
     x = lab.Lab("probe", args)
-    assert x.rows(["a", "b", "c"]) == ["a", "c"]
+    assert x.rows(["a", "b", "c"], 1) == ["a", "c"]
+    assert x.missing == {"b": [1]} and x.complete({"a": [{}], "b": [], "c": [{}]}) == {"a": [{}], "c": [{}]}
     with pytest.raises(SystemExit, match="--row 'c' is not a row of this table"):
-        x.rows(["a", "b"])
-    assert lab.Lab("probe", parse("--only", "0")).rows(["a", "b"]) == ["a", "b"]
+        x.rows(["a", "b"], 1)
+    assert lab.Lab("probe", parse("--only", "0")).rows(["a", "b"], 0) == ["a", "b"]
     for argv, rows in [(("--row", "a"), True), (("--only", "0", "--row", "a"), False)]:
         with pytest.raises(SystemExit):  # without --only a table would lose the rows left out; a table without rows
             parse(*argv, rows=rows)

@@ -69,7 +69,7 @@ def main() -> None:
     for seed in x.seeds:
         full = x.data("full", seed)
         sizes[seed] = {"train (A-C)": x.sizes(full)}
-        for label in x.rows([k for k in ORDER if k in agents]):
+        for label in x.rows([k for k in ORDER if k in agents], seed):
             if done := x.row(label, seed, evaluate, x, label, full, seed):
                 for part, report in done.items():
                     if report is not None:

@@ -443,12 +443,16 @@ class Lab:
         self._step("data", f"data {part} seed {seed}", out, argv)
         return out
 
-    def rows(self, labels: list[str]) -> list[str]:
-        """The rows of `labels` to build, in their order: those --row names (all without it)."""
+    def rows(self, labels: list[str], seed: int) -> list[str]:
+        """The rows of `labels` to build for `seed`, in their order: those --row names (all without
+        it). The others count as not run yet, as --table-only counts a row it finds unfinished."""
         if self.only_rows is None:
             return labels
         if unknown := [k for k in self.only_rows if k not in labels]:
             raise SystemExit(f"[{self.name}] --row {unknown[0]!r} is not a row of this table: one of {labels}")
+        for k in labels:
+            if k not in self.only_rows:
+                self.missing.setdefault(k, []).append(seed)
         return [k for k in labels if k in self.only_rows]
 
     def row(self, label: str, seed: int, build, *args):

@@ -65,7 +65,7 @@ def main() -> None:
         tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
         sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
         sizes[seed]["hand"] = x.sizes(hand)
-        for label in x.rows([WITHOUT, WITH, *BOUNDS, FULL]):  # the cheapest first
+        for label in x.rows([WITHOUT, WITH, *BOUNDS, FULL], seed):  # the cheapest first
             if done := x.row(label, seed, evaluate, x, label, seed):
                 rows[label].append(done[0])
                 tasks[label].append(done[1])
