@@ -64,10 +64,10 @@ def generate_ms(name: str, batch: int, repeats: int) -> float:
     return 1000 * (time.perf_counter() - t0) / (repeats * batch)
 
 
-def by_threads(row: dict, n: int) -> str:
-    """A training rate at `n` threads and its ratio to the first count's, for the table."""
+def by_threads(row: dict, n: int, base: int) -> str:
+    """A training rate at `n` threads and its ratio to the rate at `base` threads, for the table."""
     rates = row["train_samples_per_s_by_threads"]
-    return f"{rates[str(n)]:.1f} (x{rates[str(n)] / next(iter(rates.values())):.2f})"
+    return f"{rates[str(n)]:.1f} (x{rates[str(n)] / rates[str(base)]:.2f})"
 
 
 def main() -> None:
@@ -107,7 +107,7 @@ def main() -> None:
     table = [
         [name, str(r["image_size"]), f"{r['params_m']:.2f}", f"{r['train_samples_per_s']:.1f} ({r['train_batch']})",
          r["sampler"], f"{r['ms_per_goal_batch1']:.0f}", f"{r['ms_per_goal_batch8']:.0f}"]
-        + [by_threads(r, n) for n in counts[1:]]
+        + [by_threads(r, n, counts[0]) for n in counts[1:]]
         for name, r in rows.items()
     ]  # fmt: skip
     headers = ["config", "px", "params (M)", "train samples/s (batch)", "sampler", "ms/goal, batch 1", "ms/goal, b8"]
