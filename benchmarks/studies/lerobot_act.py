@@ -107,10 +107,12 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def export(args: argparse.Namespace, work: Path) -> dict:
-    """The export at work/dataset, made now or by an earlier run with the same settings."""
+    """The export at work/dataset, made now or by an earlier run with the same settings (a source
+    folder that has gained or lost episodes since is not the same: its count is one of them)."""
     dataset, summary = work / "dataset", work / "export.json"
     selection = {
         "source": shown(args.data.resolve()),
+        "source_episodes": sum(1 for _ in args.data.glob("*.mcap")),
         "annotations": ["full"],
         "tasks": args.tasks.split(",") if args.tasks else None,
         "variants": args.variants.split(","),
