@@ -771,7 +771,7 @@ class Lab:
             "seeds": self.seeds,
             "work": str(self.work),
             "workers": self.workers,
-            "omp_num_threads": sorted({threads(st) for st in self.steps} or {1}),
+            "omp_num_threads": self.thread_counts(),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared)",
             "python": platform.python_version(),
         }
@@ -839,10 +839,14 @@ class Lab:
             )
         return f"goal generator {s.goalgen_steps or 'preset'} steps, each policy run {s.policy_steps or 'preset'} steps"
 
+    def thread_counts(self) -> list[int]:
+        """The torch thread counts the steps ran with, in order (1 where no step is there yet)."""
+        return sorted({threads(st) for st in self.steps} or {1})
+
     def threads_line(self) -> str:
         """How many torch threads the steps ran with, for the settings line."""
         cores = f"on {os.cpu_count()} shared cores, other jobs beside it."
-        more = sorted({threads(st) for st in self.steps} - {1})
+        more = [n for n in self.thread_counts() if n != 1]
         if not more:
             return f"One torch thread per process (OMP_NUM_THREADS=1) {cores}"
         return (
