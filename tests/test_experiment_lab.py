@@ -296,6 +296,27 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     assert [st["reused"] for st in again.steps] == [True, False, False]  # the data made again, then the links
 
 
+def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_path, monkeypatch, capsys) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+
+    def args(work: str) -> argparse.Namespace:
+        return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, from_results=True)
+
+    first = lab.Lab("probe", args("a"))
+    first.data("full", 0)
+    first.chains("random", 0)
+    first.write("Probe", ["text"], {"results": {}})
+    assert first.absent() == ""  # everything it recorded is here
+    wall = json.loads(next((tmp_path / "a").glob("data/*.done.json")).read_text())["wall_s"]
+    x = lab.Lab("probe", args("b"))
+    assert x.absent().startswith(f"1 recorded steps have no output in {tmp_path / 'b'}, {wall / 3600:.1f} h")
+    assert x.absent().endswith(f"makes it again first: data full seed 0 ({wall / 60:.0f} min)")  # not the eval
+    assert capsys.readouterr().out.splitlines()[-1] == f"[probe] {x.absent()}"
+    x.compose("part", [x.data("full", 0)])  # a step needs the data: it is made again
+    assert x.absent() == ""
+
+
 def test_a_recorded_step_made_again_and_stopped_midway_is_finished_not_reused(tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")

@@ -258,6 +258,8 @@ class Lab:
         self.started = time.perf_counter()
         if getattr(args, "from_results", False):
             print(f"[{name}] {self.restore()} finished steps put into {self.work} from {RESULTS}", flush=True)
+        if absent := self.absent():
+            print(f"[{name}] {absent}", flush=True)
 
     def key(self, hashed: list) -> str:
         """The hash in a step's name: of what defines the step (its command), with paths in the work
@@ -297,6 +299,24 @@ class Lab:
                 _write(marker, {**keep, "command": command, "hashed": hashed, "out": str(out), "restored": table.name})
                 count += 1
         return count
+
+    def absent(self) -> str:
+        """What a run here may have to make again first: the recorded steps (`restore`) whose data or
+        model is not in the work folder, with the time each took where it ran. A row's next step does
+        not show them (its later steps may need one), and a session planned on that alone runs short."""
+        steps = []
+        for marker in sorted(self.work.glob("*/*.done.json")):
+            done = json.loads(marker.read_text())
+            if "restored" in done and done["kind"] != "eval" and not Path(done["out"]).exists():
+                steps.append(done)
+        if not steps:
+            return ""
+        listed = "; ".join(f"{st['label']} ({st['wall_s'] / 60:.0f} min)" for st in steps)
+        total = sum(st["wall_s"] for st in steps) / 3600
+        return (
+            f"{len(steps)} recorded steps have no output in {self.work}, {total:.1f} h as recorded; a step not "
+            f"done yet that uses one makes it again first: {listed}"
+        )
 
     # -- running and caching -------------------------------------------------------------------
 
