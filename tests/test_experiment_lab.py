@@ -216,7 +216,9 @@ def test_a_run_of_one_seed_writes_no_table(reports, tmp_path, monkeypatch) -> No
     assert not (tmp_path / "results").exists()
 
 
-def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(tmp_path, monkeypatch, capsys) -> None:
+def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(
+    reports, tmp_path, monkeypatch, capsys
+) -> None:
     def parse(*argv: str, rows: bool = True) -> argparse.Namespace:
         monkeypatch.setattr(sys, "argv", ["table.py", "--work", str(tmp_path), *argv])
         return lab.parse_args("probe", rows=rows)
@@ -232,6 +234,9 @@ def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(tmp_pat
         with pytest.raises(SystemExit):  # without --only a table would lose the rows left out; a table without rows
             parse(*argv, rows=rows)
     assert "--row needs --only" in capsys.readouterr().err
+    # a row run alone is written up by nothing: no reading that needs the expert and random rows beside it
+    x.write_chains("Probe", {"a": [reports["random"]]}, {"a": 1.0}, {})
+    assert x.reading({"a": [reports["random"]]}, ["a"]) == ""
 
 
 def test_table_only_runs_nothing_and_lists_the_rows_not_run_yet(reports, tmp_path, monkeypatch, capsys) -> None:

@@ -804,7 +804,10 @@ class Lab:
         tasks: dict[str, list[dict]] | None = None,
         limits: bool = True,
     ) -> str:
-        """The paragraph under a chain table at this experiment's scale, seeds and chain count."""
+        """The paragraph under a chain table at this experiment's scale, seeds and chain count; none
+        under --only, which writes no table and whose --row may leave out the bounds it is read against."""
+        if self.only is not None:
+            return ""
         if not expected:
             return "No learnt agent has run on every seed yet: there is nothing to compare.\n"
         n = self.scale.chains
