@@ -315,9 +315,11 @@ def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_pat
     assert first.absent() == ""  # everything it recorded is here
     wall = json.loads(next((tmp_path / "a").glob("data/*.done.json")).read_text())["wall_s"]
     x = lab.Lab("probe", args("b"))
-    assert x.absent().startswith(f"1 recorded steps have no output in {tmp_path / 'b'}, {wall / 3600:.1f} h")
+    assert x.absent().startswith(f"1 recorded steps have no finished output in {tmp_path / 'b'}, {wall / 3600:.1f} h")
     assert x.absent().endswith(f"makes it again first: data full seed 0 ({wall / 60:.0f} min)")  # not the eval
     assert capsys.readouterr().out.splitlines()[-1] == f"[probe] {x.absent()}"
+    x.data("full", 0).mkdir()  # a remake begun and stopped: still to finish
+    assert x.absent().endswith(f"data full seed 0 ({wall / 60:.0f} min, begun here)")
     x.compose("part", [x.data("full", 0)])  # a step needs the data: it is made again
     assert x.absent() == ""
 

@@ -302,20 +302,24 @@ class Lab:
 
     def absent(self) -> str:
         """What a run here may have to make again first: the recorded steps (`restore`) whose data or
-        model is not in the work folder, with the time each took where it ran. A row's next step does
-        not show them (its later steps may need one), and a session planned on that alone runs short."""
+        model is not in the work folder, or only partly (a remake under way or stopped), with the time
+        each took where it ran. --table-only counts them done, as the table has their record, so a row's
+        next step does not show them, and a session planned on that alone runs short."""
         steps = []
         for marker in sorted(self.work.glob("*/*.done.json")):
             done = json.loads(marker.read_text())
-            if "restored" in done and done["kind"] != "eval" and not Path(done["out"]).exists():
+            if "restored" in done and done["kind"] != "eval":
                 steps.append(done)
         if not steps:
             return ""
-        listed = "; ".join(f"{st['label']} ({st['wall_s'] / 60:.0f} min)" for st in steps)
+        listed = "; ".join(
+            f"{st['label']} ({st['wall_s'] / 60:.0f} min{', begun here' if Path(st['out']).exists() else ''})"
+            for st in steps
+        )
         total = sum(st["wall_s"] for st in steps) / 3600
         return (
-            f"{len(steps)} recorded steps have no output in {self.work}, {total:.1f} h as recorded; a step not "
-            f"done yet that uses one makes it again first: {listed}"
+            f"{len(steps)} recorded steps have no finished output in {self.work}, {total:.1f} h as recorded; a "
+            f"step not done yet that uses one makes it again first: {listed}"
         )
 
     # -- running and caching -------------------------------------------------------------------
