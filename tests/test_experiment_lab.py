@@ -318,9 +318,14 @@ def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_pat
     assert x.absent().startswith(f"1 recorded steps have no finished output in {tmp_path / 'b'}, {wall / 3600:.1f} h")
     assert x.absent().endswith(f"makes it again first: data full seed 0 ({wall / 60:.0f} min)")  # not the eval
     assert capsys.readouterr().out.splitlines()[-1] == f"[probe] {x.absent()}"
-    x.data("full", 0).mkdir()  # a remake begun and stopped: still to finish
+    moved = x.data("full", 0)  # recorded, not made: nothing needs it yet
+    moved.mkdir()  # a remake begun and stopped: still to finish
     assert x.absent().endswith(f"data full seed 0 ({wall / 60:.0f} min, begun here)")
-    x.compose("part", [x.data("full", 0)])  # a step needs the data: it is made again
+    marker = moved.with_name(moved.name + ".done.json")
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), "first_loss": 1.0, "final_loss": 0.5}))
+    (moved / "log.jsonl").write_text('{"step": 1, "loss": 0.9}\n')  # as a training run's remake logs
+    assert x.final_loss(moved) == {"first_loss": 1.0, "final_loss": 0.5}  # the record, not the remake's
+    x.compose("part", [moved])  # a step needs the data: it is made again
     assert x.absent() == ""
 
 

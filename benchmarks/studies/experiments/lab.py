@@ -371,9 +371,10 @@ class Lab:
         return done
 
     def final_loss(self, run: Path) -> dict:
-        """`final_loss` of a run, or as its marker recorded it where the run is not in the work folder."""
+        """`final_loss` of a run, or as its marker recorded it where the run here is not the one it
+        records: not in the work folder, or a remake not finished yet."""
         marker = run.with_name(run.name + ".done.json")
-        if run.is_dir() or not marker.exists():
+        if not marker.exists() or (run.is_dir() and not _restored(marker)):
             return final_loss(run)
         return {k: v for k, v in json.loads(marker.read_text()).items() if k in ("first_loss", "final_loss")}
 
