@@ -309,7 +309,7 @@ def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_pat
         return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, from_results=True)
 
     first = lab.Lab("probe", args("a"))
-    first.data("full", 0)
+    full = first.data("full", 0)
     first.chains("random", 0)
     first.write("Probe", ["text"], {"results": {}})
     assert first.absent() == ""  # everything it recorded is here
@@ -321,6 +321,7 @@ def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_pat
     moved = x.data("full", 0)  # recorded, not made: nothing needs it yet
     moved.mkdir()  # a remake begun and stopped: still to finish
     assert x.absent().endswith(f"data full seed 0 ({wall / 60:.0f} min, begun here)")
+    assert x.sizes(moved) == first.sizes(full)  # the record's counts, not the remake's (none yet)
     marker = moved.with_name(moved.name + ".done.json")
     marker.write_text(json.dumps({**json.loads(marker.read_text()), "first_loss": 1.0, "final_loss": 0.5}))
     (moved / "log.jsonl").write_text('{"step": 1, "loss": 0.9}\n')  # as a training run's remake logs

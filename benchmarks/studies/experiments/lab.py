@@ -232,6 +232,16 @@ def _restored(marker: Path) -> bool:
     return "restored" in json.loads(marker.read_text())
 
 
+def _record(out: Path) -> dict | None:
+    """A step's marker where the output here is not the one it records: not in the work folder, or a
+    remake not finished yet (`_restored`); None where it is the step's own, or nothing ran."""
+    marker = out.with_name(out.name + ".done.json")
+    if not marker.exists():
+        return None
+    done = json.loads(marker.read_text())
+    return done if not out.exists() or "restored" in done else None
+
+
 def _short(run: Path) -> str:
     """A run folder's name without its hash: what the step tables show."""
     return run.name.rsplit("-", 1)[0]
@@ -373,10 +383,9 @@ class Lab:
     def final_loss(self, run: Path) -> dict:
         """`final_loss` of a run, or as its marker recorded it where the run here is not the one it
         records: not in the work folder, or a remake not finished yet."""
-        marker = run.with_name(run.name + ".done.json")
-        if not marker.exists() or (run.is_dir() and not _restored(marker)):
+        if (done := _record(run)) is None:
             return final_loss(run)
-        return {k: v for k, v in json.loads(marker.read_text()).items() if k in ("first_loss", "final_loss")}
+        return {k: v for k, v in done.items() if k in ("first_loss", "final_loss")}
 
     def _run(
         self, kind: str, label: str, out: Path, argv: list, marker: Path, make: Callable[[], None] | None = None
@@ -550,12 +559,11 @@ class Lab:
 
     def sizes(self, folder: Path) -> dict:
         """Episodes and frames per annotation, for the report (as its marker recorded them where the
-        folder is not in the work folder)."""
+        folder here is not the one it records: not in the work folder, or a remake not finished yet)."""
         from grmg.episodes.folder import list_episodes
 
-        marker = folder.with_name(folder.name + ".done.json")
-        if not folder.is_dir() and marker.exists():
-            return json.loads(marker.read_text())["sizes"]
+        if (done := _record(folder)) is not None:
+            return done["sizes"]
         out: dict[str, dict[str, int]] = {}
         for e in list_episodes(folder):
             row = out.setdefault(e.meta.annotation, {"episodes": 0, "frames": 0})
