@@ -159,6 +159,11 @@ def test_only_the_shipped_scales_plain_seed_0_is_the_shipped_default(tmp_path) -
 MICRO = lab.Scale("tiny", 32, 2, 1, 1, 1, 1, 1, 1, 1)
 
 
+def _micro(work: Path, **flags: bool) -> argparse.Namespace:
+    """The options of a one-seed lab at the MICRO scale on the work folder `work`."""
+    return argparse.Namespace(scale="micro", seeds=1, workers=1, work=work, only=None, **flags)
+
+
 def test_invocations_sharing_a_work_folder_run_a_step_once(tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     labs = [
@@ -273,21 +278,19 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
 
-    def args(work: str, **flags: bool) -> argparse.Namespace:
-        return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, **flags)
-
-    first = lab.Lab("probe", args("a"))
+    first = lab.Lab("probe", _micro(tmp_path / "a"))
     full, report = first.data("full", 0), first.chains("random", 0)
     first.write("Probe", ["text"], {"results": {"random": [report]}})
-    assert lab.Lab("probe", args("a")).key([str(full), "--seed"]) == lab.Lab("probe", args("b")).key(
+    in_a, in_b = (lab.Lab("probe", _micro(tmp_path / w)) for w in "ab")
+    assert in_a.key([str(full), "--seed"]) == in_b.key(
         [str(tmp_path / "b" / full.relative_to(tmp_path / "a")), "--seed"]
     )  # names do not depend on where the work folder is
 
-    table = lab.Lab("probe", args("c", from_results=True, table_only=True))
+    table = lab.Lab("probe", _micro(tmp_path / "c", from_results=True, table_only=True))
     assert table.chains("random", 0) == report and table.steps[-1]["reused"]  # nothing runs under --table-only
     table.data("full", 0)
     table.write("Probe", ["text"], {"results": {"random": [report]}})  # what it reused, recorded again
-    again = lab.Lab("probe", args("b", from_results=True))
+    again = lab.Lab("probe", _micro(tmp_path / "b", from_results=True))
     assert again.chains("random", 0) == report and again.steps[-1]["reused"]  # the recorded evaluation
     moved = again.data("full", 0)
     assert moved.name == full.name and not moved.exists()  # recorded, and not made while nothing needs it
@@ -305,16 +308,13 @@ def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_pat
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
 
-    def args(work: str) -> argparse.Namespace:
-        return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, from_results=True)
-
-    first = lab.Lab("probe", args("a"))
+    first = lab.Lab("probe", _micro(tmp_path / "a", from_results=True))
     full = first.data("full", 0)
     first.chains("random", 0)
     first.write("Probe", ["text"], {"results": {}})
     assert first.absent() == ""  # everything it recorded is here
     wall = json.loads(next((tmp_path / "a").glob("data/*.done.json")).read_text())["wall_s"]
-    x = lab.Lab("probe", args("b"))
+    x = lab.Lab("probe", _micro(tmp_path / "b", from_results=True))
     assert x.absent().startswith(f"1 recorded steps have no finished output in {tmp_path / 'b'}, {wall / 3600:.1f} h")
     assert x.absent().endswith(f"makes it again first: data full seed 0 ({wall / 60:.0f} min)")  # not the eval
     assert capsys.readouterr().out.splitlines()[-1] == f"[probe] {x.absent()}"
@@ -334,24 +334,21 @@ def test_a_recorded_step_made_again_and_stopped_midway_is_finished_not_reused(tm
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
 
-    def args(work: str) -> argparse.Namespace:
-        return argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path / work, only=None, from_results=True)
-
-    first = lab.Lab("probe", args("a"))
+    first = lab.Lab("probe", _micro(tmp_path / "a", from_results=True))
     full = first.data("full", 0)
     first.write("Probe", ["text"], {"results": {}})
     episodes = sorted(full.glob("*.mcap"))
 
     def stopped_remake(work: str) -> tuple[lab.Lab, Path]:
         """A lab on a new folder whose remake of the recorded data was killed after one episode."""
-        x = lab.Lab("probe", args(work))
+        x = lab.Lab("probe", _micro(tmp_path / work, from_results=True))
         moved = x.data("full", 0)  # recorded, not made: nothing needs it yet
         moved.mkdir()
         shutil.copy(episodes[0], moved)
         return x, moved
 
     _, moved = stopped_remake("b")  # another invocation then asks for the data itself
-    again = lab.Lab("probe", args("b"))
+    again = lab.Lab("probe", _micro(tmp_path / "b", from_results=True))
     assert again.data("full", 0) == moved and again.steps[-1]["resumed"] and not again.steps[-1]["reused"]
     assert len(list(moved.glob("*.mcap"))) == 2 and not lab._restored(moved.with_name(moved.name + ".done.json"))
     x, moved = stopped_remake("c")  # the invocation that found it recorded needs it for a later step
