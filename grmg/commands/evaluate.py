@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from grmg.commands.agent_options import add_agent_options, add_goalgen_options, agent_factory, sampling_overrides
+from grmg.sim.variants import HELD_OUT_VARIANT
 
 if TYPE_CHECKING:
     from grmg.evaluation.goal_eval import GoalEvalReport
@@ -197,7 +198,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", default="chains", choices=["chains", "tasks"], help="chains (default) or single tasks")
     p.add_argument("--resets", type=int, default=10, help="--mode tasks: resets per task, seed+0.. (default 10)")
     p.add_argument("--tasks", metavar="A,B,...", help="only these tasks (single tasks, or the tasks chains draw)")
-    p.add_argument("--variant", default="D", help="scene variant A-D (D is the held-out one; default D)")
+    p.add_argument(
+        "--variant", default=HELD_OUT_VARIANT, help=f"scene variant A-D (default {HELD_OUT_VARIANT}, the held-out one)"
+    )
     p.add_argument("--chains", type=int, default=100, help="number of chains (default 100)")
     p.add_argument("--seed", type=int, default=0, help="first seed; chain i uses seed+i (default 0)")
     p.add_argument("--max-steps", type=int, default=150, help="control steps allowed per subtask (default 150 = 15 s)")

@@ -6,6 +6,7 @@ import argparse
 
 from grmg.commands.agent_options import add_agent_options, agent_factory
 from grmg.commands.rerun_output import add_output_options, finish_output, open_output
+from grmg.sim.variants import HELD_OUT_VARIANT
 
 _DESCRIPTION = """\
 Run the GR-MG agent closed-loop in the simulator on one task (its success predicate decides when
@@ -106,7 +107,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--task", help="task name (`grmg tasks` lists them); its success predicate ends the run")
     p.add_argument("--instruction", help="the text given to the agent (default: the task's first phrasing)")
-    p.add_argument("--variant", default="D", help="scene variant A-D (default D, the held-out one)")
+    p.add_argument(
+        "--variant", default=HELD_OUT_VARIANT, help=f"scene variant A-D (default {HELD_OUT_VARIANT}, the held-out one)"
+    )
     p.add_argument("--seed", type=int, default=0, help="reset seed, and the seed of the diffusion noise (default 0)")
     p.add_argument("--max-steps", type=int, default=150, help="control steps allowed (default 150 = 15 s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

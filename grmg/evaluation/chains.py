@@ -15,6 +15,7 @@ from grmg.evaluation.chain import CHAIN_LENGTH, ChainObserver, ChainResult, chai
 from grmg.evaluation.parallel import run_jobs
 from grmg.sim.env import EnvConfig
 from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent
+from grmg.sim.variants import HELD_OUT_VARIANT
 
 
 @dataclass
@@ -94,7 +95,7 @@ def agent_name(make_agent: Callable[[int], Agent]) -> str:
 
 def evaluate(
     make_agent: Callable[[int], Agent],
-    variant: str = "D",
+    variant: str = HELD_OUT_VARIANT,
     chains: int = 100,
     seed: int = 0,
     max_steps: int = DEFAULT_MAX_STEPS,

@@ -26,6 +26,7 @@ from grmg.sim.demos import SetupFailed, prepare
 from grmg.sim.env import EnvConfig, TabletopEnv
 from grmg.sim.runner import DEFAULT_MAX_STEPS, Agent, run_subtask
 from grmg.sim.tasks import TASKS, Task, get_task
+from grmg.sim.variants import HELD_OUT_VARIANT
 
 RETRY_STRIDE = 100_000  # seed offset between tries of one attempt whose setup is infeasible
 RETRIES = 20
@@ -93,7 +94,7 @@ class TaskReport:
 
 def evaluate_tasks(
     make_agent: Callable[[int], Agent],
-    variant: str = "D",
+    variant: str = HELD_OUT_VARIANT,
     resets: int = 10,
     seed: int = 0,
     tasks: list[str] | None = None,
