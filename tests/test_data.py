@@ -22,7 +22,7 @@ from grmg.datasets import (
     is_held_out,
     select_episodes,
 )
-from grmg.datasets.policy_dataset import next_keyposes
+from grmg.datasets.policy_dataset import continued_commands, next_keyposes
 from grmg.episodes import EpisodeMeta, EpisodeWriter
 from grmg.progress import bin_of_progress, progress_bin, progress_prompt
 from grmg.train.sampler import PositionDataset
@@ -172,6 +172,40 @@ def test_next_keypose_is_where_the_gripper_command_next_changes() -> None:
     assert np.allclose(next_keyposes(actions, states)[:, 0], [0.3, 0.3, 0.3, 0.6, 0.6, 0.6, 0.7, 0.7])
     actions[:, 6] = 0.0  # a command that never changes: the episode's last pose throughout
     assert np.allclose(next_keyposes(actions, states)[:, 0], 0.7)
+
+
+def test_a_continued_keypose_is_the_one_the_agent_holds_through_its_phase() -> None:
+    """The agent latches a keypose at the step after each flip and holds it up to the step that flips
+    the command again: with keypose_phase="continued" each training step is given that keypose and the
+    command it continues, so the step that closes reads the closing point, where the arm is."""
+    grip = np.array([1, 1, 1, 0, 0, 0, 1, 1], dtype=np.float32)  # open, close at 3, open again at 6
+    actions = np.zeros((8, 7), np.float32)
+    actions[:, 6] = grip
+    states = np.zeros((8, 15), np.float32)
+    states[:, 0] = np.arange(8) * 0.1
+    assert np.allclose(next_keyposes(actions, states, continued=True)[:, 0], [0.3, 0.3, 0.3, 0.3, 0.6, 0.6, 0.6, 0.7])
+    assert continued_commands(actions).tolist() == [1, 1, 1, 1, 0, 0, 0, 1]
+    latched, held = [], None
+    for t in range(8):  # the agent's rule, with a locator that knows every phase's true keypose
+        if t == 0 or grip[t - 1] != grip[max(t - 2, 0)]:  # a task's start, or the last action flipped
+            command = grip[max(t - 1, 0)]
+            changes = [u for u in range(t, 8) if grip[u] != command]
+            held = states[changes[0] if changes else 7, 0]
+        latched.append(held)
+    assert np.allclose(latched, next_keyposes(actions, states, continued=True)[:, 0])
+
+
+def test_each_window_step_carries_the_command_its_keypose_phase_belongs_to(folder: Path) -> None:
+    shape = dict(image_size=8, history=5, chunk=3, truncate=False)
+    own = PolicyDataset.from_folder(folder, config=PolicyDataConfig(**shape))
+    continued = PolicyDataset.from_folder(folder, config=PolicyDataConfig(**shape, keypose_phase="continued"))
+    i = next(i for i in range(len(own)) if own.index[i].tolist() == [0, 2])  # ep-a, steps 2..6
+    mine, theirs = own[i], continued[i]  # the fixture's gripper command flips at every step (t % 2)
+    assert mine["command"].tolist() == mine["actions"][:, 0, 6].tolist() == [0, 1, 0, 1, 0]
+    assert theirs["command"].tolist() == [1, 0, 1, 0, 1]  # each step's predecessor's
+    assert np.allclose(theirs["keypose"], theirs["states"][:, :3])  # every step changes the command, where it is
+    with pytest.raises(ValueError, match="keypose_phase"):
+        PolicyDataConfig(keypose_phase="next")
 
 
 def test_truncated_windows_anchor_the_goal_to_their_last_kept_step(folder: Path) -> None:

@@ -31,6 +31,7 @@ def make_batch(cfg=TINY, b: int = 3, seed: int = 0) -> dict:
         "goal": img(b, 3, s, s),
         "states": states,
         "actions": actions,
+        "command": actions[..., 0, 6],  # the dataset's, for the default keypose_phase ("own")
         "action_mask": torch.ones(b, h, k, dtype=torch.bool),
         "step_mask": torch.ones(b, h, dtype=torch.bool),
         "future_static_mask": torch.ones(b, h, dtype=torch.bool),

@@ -44,7 +44,10 @@ which are a few centimetres per step, it is where the arm is going, so a head th
 (``PolicyConfig.w_keypose``) is told by a centimetre-scale target where the instructed object is.
 Video samples' keyposes are zeros, switched off with their actions. ``keypose_jitter`` (3,) standard
 normals, drawn like the cVAE noise below, perturb the keypose that a ``keypose_input`` policy is
-given in training, so it learns to go to an estimate that is off by about a centimetre.
+given in training, so it learns to go to an estimate that is off by about a centimetre. ``command``
+(h,) is the gripper command whose phase that keypose belongs to, the one a locator is told: the
+step's own, or with ``keypose_phase="continued"`` the one it continues (then the step that changes
+the command sees where it changes it, as the agent's latched keypose shows it there).
 
 Each sample also carries its cVAE posterior noise, ``latent_noise`` (h, latent) standard normals
 drawn from NumPy's global generator, which the trainer's ``PositionDataset`` seeds from the sample's
@@ -86,6 +89,7 @@ class PolicyDataConfig:
     use_actions: bool = True  # False: video samples (above)
     truncate: bool = True  # keep a random prefix of 1..h steps and anchor the goal to its last step
     goal_dropout: float = 0.0  # chance that a window's goal is its anchor frame itself (no future in it)
+    keypose_phase: str = "own"  # or "continued": see PolicyConfig.keypose_phase and `next_keyposes`
 
     def __post_init__(self) -> None:
         if self.history < 1 or self.chunk < 1 or self.latent < 1 or self.future_offset < 0:
@@ -95,16 +99,25 @@ class PolicyDataConfig:
             raise ValueError(f"goal_range must satisfy 1 <= lo <= hi; got {self.goal_range}")
         if not 0 <= self.goal_dropout <= 1:
             raise ValueError(f"goal_dropout must be in 0..1; got {self.goal_dropout}")
+        if self.keypose_phase not in ("own", "continued"):
+            raise ValueError(f"keypose_phase must be 'own' or 'continued'; got {self.keypose_phase!r}")
 
 
-def next_keyposes(actions: np.ndarray, states: np.ndarray) -> np.ndarray:
+def next_keyposes(actions: np.ndarray, states: np.ndarray, continued: bool = False) -> np.ndarray:
     """(N, 7) actions and (N, 15) states -> (N, 3): per step t, the EE position at the first step u > t
-    whose gripper command differs from step t's, or at the last step when none does."""
+    whose gripper command differs from step t's, or at the last step when none does. ``continued``:
+    the first step u >= t whose command differs from step t-1's (the command t continues; step 0
+    continues its own), so a step that changes the command gets its own position, where it changes."""
     closed = actions[:, 6] < 0.5
     changes = np.flatnonzero(closed[1:] != closed[:-1]) + 1  # steps whose command differs from the previous
-    following = np.searchsorted(changes, np.arange(len(actions)), side="right")
+    following = np.searchsorted(changes, np.arange(len(actions)), side="left" if continued else "right")
     at = np.append(changes, len(actions) - 1)[following]
     return states[at, :3].astype(np.float32)
+
+
+def continued_commands(actions: np.ndarray) -> np.ndarray:
+    """(N, 7) actions -> (N,): the gripper command each step continues, the previous step's (step 0's own)."""
+    return np.concatenate([actions[:1, 6], actions[:-1, 6]]).astype(np.float32)
 
 
 class PolicyDataset(Dataset):
@@ -121,8 +134,12 @@ class PolicyDataset(Dataset):
         self.config = config
         self.skipped = skipped or []  # unreadable files of the folder, for the caller to report
         h = config.history
-        # Each step's next keypose, per episode: computed once, served with every window (action samples only).
-        self.keyposes = [next_keyposes(ep.actions, ep.states) for ep in episodes] if config.use_actions else []
+        continued = config.keypose_phase == "continued"
+        acted = episodes if config.use_actions else []
+        # Each step's next keypose and the command whose phase it belongs to (which a locator is told),
+        # per episode: computed once, served with every window (action samples only).
+        self.keyposes = [next_keyposes(ep.actions, ep.states, continued) for ep in acted]
+        self.commands = [continued_commands(ep.actions) if continued else ep.actions[:, 6] for ep in acted]
         self.index = np.array(
             [(e, s) for e, ep in enumerate(episodes) for s in range(max(1, ep.length - h + 1))], dtype=np.int64
         )
@@ -169,11 +186,13 @@ class PolicyDataset(Dataset):
             actions = ep.actions[np.minimum(chunk_steps, n - 1)] * action_mask[..., None]
             states = ep.states[np.minimum(steps, n - 1)]
             keypose = self.keyposes[e][np.minimum(steps, n - 1)]
+            command = self.commands[e][np.minimum(steps, n - 1)] * action_mask[:, 0]
         else:
             action_mask = np.zeros((h, k), dtype=bool)
             actions = np.zeros((h, k, ACTION_DIM), dtype=np.float32)
             states = np.tile(STILL_STATE, (h, 1))
             keypose = np.zeros((h, 3), dtype=np.float32)
+            command = np.zeros(h, dtype=np.float32)
         future_mask = step_mask & (steps + f < n)
         lo, hi = cfg.goal_range
         goal_at = min(last + int(np.random.randint(lo, hi + 1)), n - 1)
@@ -182,6 +201,7 @@ class PolicyDataset(Dataset):
         sample.update(
             states=states,
             keypose=keypose,
+            command=command.astype(np.float32),
             actions=actions.astype(np.float32),
             action_mask=action_mask,
             step_mask=step_mask,

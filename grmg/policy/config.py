@@ -49,6 +49,7 @@ _POSITIVE = (
 BACKBONES = ("", *CUTS)
 ARM_LOSSES = ("smooth_l1", "l1")
 LOCATOR_HEADS = ("keypoints", "cells")
+KEYPOSE_PHASES = ("own", "continued")
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,13 @@ class PolicyConfig(JsonConfig):
     # jittered by keypose_noise, and in closed loop the head's own estimate, which the agent latches
     # at the start of each gripper phase (grmg/agents/grmg_agent.py); needs w_keypose > 0
     keypose_noise: float = 0.01  # m: standard deviation of that jitter per axis, one draw per window
+    # Which gripper phase a training step's keypose (and the command the locator is told) belongs to.
+    # "own": the phase of the step's own command, so the step that closes the fingers already sees the
+    # next opening. "continued": the phase of the command the step continues (the previous step's), as
+    # the agent latches it in closed loop: the step that closes sees the closing point, where the arm
+    # now is. With "own" no training step that closes reads a keypose at the arm, yet that is what the
+    # agent feeds when it should close, so whether a trunk closes at all there is left to other cues.
+    keypose_phase: str = "own"
     # Where the keypose estimate comes from: 0, the keypose head on the trunk's [ACT] token; N, a
     # locator (grmg/policy/locator.py) that reads only the current static frame at N px through the
     # stride-8 cut, the instruction and the fingers' opening: never the goal image, whose gripper-at-the-
@@ -171,6 +179,8 @@ class PolicyConfig(JsonConfig):
             )
         if self.locator_size < 0:
             raise ValueError(f"PolicyConfig.locator_size must be >= 0, got {self.locator_size}")
+        if self.keypose_phase not in KEYPOSE_PHASES:
+            raise ValueError(f"PolicyConfig.keypose_phase must be one of {KEYPOSE_PHASES}, got {self.keypose_phase!r}")
         if self.locator_head not in LOCATOR_HEADS:
             raise ValueError(f"PolicyConfig.locator_head must be one of {LOCATOR_HEADS}, got {self.locator_head!r}")
         if self.locator_size and (self.w_keypose <= 0 or not self.backbone):

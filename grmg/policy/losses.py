@@ -125,6 +125,6 @@ def training_forward(model: PolicyModel, batch: Mapping[str, torch.Tensor], conf
         decode_future=True,
         keypose=keypose,
         locate=batch.get("locate"),
-        command=batch["actions"][..., 0, 6],
+        command=batch["command"],
         locate_shift=batch.get("locate_shift"),
     )

@@ -62,6 +62,7 @@ def data_config(config: PolicyConfig, use_actions: bool = True) -> PolicyDataCon
         latent=config.latent,
         use_actions=use_actions,
         goal_dropout=config.goal_dropout,
+        keypose_phase=config.keypose_phase,
     )
 
 
