@@ -78,6 +78,10 @@ STILL_STATE = np.zeros(STORED_STATE_DIM, dtype=np.float32)
 STILL_STATE[3] = 1.0
 
 
+# Which gripper phase a step's keypose and command belong to (PolicyConfig.keypose_phase says why).
+KEYPOSE_PHASES = ("own", "continued")
+
+
 @dataclass(frozen=True)
 class PolicyDataConfig:
     image_size: int = 64
@@ -99,8 +103,8 @@ class PolicyDataConfig:
             raise ValueError(f"goal_range must satisfy 1 <= lo <= hi; got {self.goal_range}")
         if not 0 <= self.goal_dropout <= 1:
             raise ValueError(f"goal_dropout must be in 0..1; got {self.goal_dropout}")
-        if self.keypose_phase not in ("own", "continued"):
-            raise ValueError(f"keypose_phase must be 'own' or 'continued'; got {self.keypose_phase!r}")
+        if self.keypose_phase not in KEYPOSE_PHASES:
+            raise ValueError(f"keypose_phase must be one of {KEYPOSE_PHASES}; got {self.keypose_phase!r}")
 
 
 def next_keyposes(actions: np.ndarray, states: np.ndarray, continued: bool = False) -> np.ndarray:

@@ -15,6 +15,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from grmg.datasets.policy_dataset import KEYPOSE_PHASES
 from grmg.jsonconfig import JsonConfig
 from grmg.policy.backbone import CUTS
 
@@ -49,7 +50,6 @@ _POSITIVE = (
 BACKBONES = ("", *CUTS)
 ARM_LOSSES = ("smooth_l1", "l1")
 LOCATOR_HEADS = ("keypoints", "cells")
-KEYPOSE_PHASES = ("own", "continued")
 
 
 @dataclass(frozen=True)
