@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
+import hashlib
 import json
 import math
 import os
@@ -23,6 +25,7 @@ import tables
 from _task_reports import task_report
 from _train_worker import ENDLESS_STEPS, ENDLESS_TOY, wait_until_logged
 
+import grmg.pretrained
 from grmg.agents.baselines import RandomAgent
 from grmg.checkpoint import latest_checkpoint, step_dir
 from grmg.evaluation.chains import evaluate
@@ -154,6 +157,36 @@ def test_only_the_shipped_scales_plain_seed_0_is_the_shipped_default(tmp_path) -
     assert x._shipped("goal generator", 0, tmp_path / "other", progress=True) is None
     tiny = lab.Lab("probe", argparse.Namespace(scale="tiny", seeds=1, workers=1, work=tmp_path, only=None))
     assert tiny._shipped("policy", 0, recipe, stage="finetune") is None
+
+
+def test_steps_using_the_shipped_checkpoints_are_named_by_their_weights(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(lab, "shipped_digest", functools.cache(lab.shipped_digest.__wrapped__))  # a cache of its own
+    x = lab.Lab("probe", argparse.Namespace(scale="tiny", seeds=1, workers=1, work=tmp_path / "w", only=None))
+    argv = ["eval", "--policy", "default", "--goalgen", "default", "--instructions", "default"]
+
+    def digest(root: Path, kind: str) -> str:
+        return hashlib.sha256((root / "default" / kind / "model.safetensors").read_bytes()).hexdigest()[:10]
+
+    shipped = grmg.pretrained.ROOT
+    assert lab.shipped_by_content(argv) == [
+        *["eval", "--policy", f"default@{digest(shipped, 'policy')}"],
+        *["--goalgen", f"default@{digest(shipped, 'goalgen')}", "--instructions", "default"],
+    ]
+    named = x._named("evals", "tasks", argv)
+    assert named.name != f"tasks-{x.key(argv)}"  # a step recorded without the digest is another step
+
+    other = tmp_path / "pretrained"  # another shipped policy: one bit of its weights differs
+    shutil.copytree(shipped / "default", other / "default")
+    weights = other / "default" / "policy" / "model.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 1
+    weights.write_bytes(bytes(data))
+    monkeypatch.setattr(grmg.pretrained, "ROOT", other)
+    monkeypatch.setattr(lab, "shipped_digest", functools.cache(lab.shipped_digest.__wrapped__))
+    assert x._named("evals", "tasks", argv) != named
+    assert x._named("evals", "tasks", ["eval", "--goalgen", "default"]) == x._named(
+        "evals", "tasks", ["eval", "--goalgen", f"default@{digest(shipped, 'goalgen')}"]
+    )  # the goal generator is the same one
 
 
 MICRO = lab.Scale("tiny", 32, 2, 1, 1, 1, 1, 1, 1, 1)

@@ -15,7 +15,8 @@ their commands, wall times and (for evaluations) reports, so `--from-results` pu
 committed tables back into a new work folder, on another machine, and the table goes on from there. A
 recorded model that is not in the work folder is trained again only when a step not yet recorded
 needs it (`_need`). Names hash a step's command with the work folder written as WORK, so a step has
-the same name in every work folder.
+the same name in every work folder, and the shipped checkpoints (`--policy default`) by a digest of
+their weights, so a newly shipped default is evaluated afresh (`shipped_by_content`).
 
 Several invocations may share a work folder at once (one per core: `--only SEED` runs one seed's
 steps): a step holds a lock on `<name>.lock` while it runs, so a second invocation that reaches the
@@ -35,6 +36,7 @@ import argparse
 import contextlib
 import dataclasses
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -64,6 +66,7 @@ from tables import (  # noqa: E402  (this folder's table module)
     markdown_table,
 )
 
+from grmg.pretrained import pretrained_dir  # noqa: E402
 from grmg.signals import sigterm_as_interrupt  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parents[2] / "results" / "experiments"
@@ -242,6 +245,24 @@ def _record(out: Path) -> dict | None:
     return done if not out.exists() or "restored" in done else None
 
 
+@functools.cache
+def shipped_digest(kind: str) -> str:
+    """The first 10 hex digits of the sha256 of the shipped `kind` checkpoint's weights."""
+    return hashlib.sha256((pretrained_dir(SHIPPED, kind) / "model.safetensors").read_bytes()).hexdigest()[:10]
+
+
+def shipped_by_content(argv: list) -> list:
+    """`argv` with each `--policy default` / `--goalgen default` written as `default@<digest>`: what a
+    step's name hashes and its marker records. A step is named by its command, and that names the
+    shipped checkpoints by name alone, so a new shipped default would otherwise find the evaluations
+    of the one before it and reuse them; a recorded step without a digest matches no step here."""
+    kinds = {"--policy": "policy", "--goalgen": "goalgen"}
+    return [
+        f"{a}@{shipped_digest(kinds[argv[i - 1]])}" if a == SHIPPED and i and argv[i - 1] in kinds else a
+        for i, a in enumerate(argv)
+    ]
+
+
 def _short(run: Path) -> str:
     """A run folder's name without its hash: what the step tables show."""
     return run.name.rsplit("-", 1)[0]
@@ -410,7 +431,7 @@ class Lab:
             "label": label,
             **({"command": [*self._program(argv), "--out", str(out)]} if make is None else {}),
             "out": str(out),
-            "hashed": argv,
+            "hashed": shipped_by_content(argv),
             "wall_s": round(wall, 1),
             "resumed": resume,
             **({"threads": self.threads} if kind == "train" else {}),
@@ -451,7 +472,7 @@ class Lab:
             raise SystemExit(f"[{self.name}] {label} failed (exit {proc.returncode}):\n{output[-3000:]}")
 
     def _named(self, folder: str, label: str, argv: list) -> Path:
-        return self.work / folder / f"{label}-{self.key(argv)}"
+        return self.work / folder / f"{label}-{self.key(shipped_by_content(argv))}"
 
     # -- data ----------------------------------------------------------------------------------
 
