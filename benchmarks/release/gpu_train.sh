@@ -50,7 +50,7 @@ xargs -P "$JOBS" -I{} sh -c '{} > /dev/null' < "$OUT/generate.cmds"
 python3 -m grmg.cli data stats "$DATA" | head -5
 
 resume() { [ -d "$1/checkpoints" ] && echo --resume; true; }
-POLICY=(--config gpu --set keypose_input=true --set w_keypose=0.1 --set locator_size=128)
+POLICY=(--config gpu --set keypose_input=true --set w_keypose=0.1 --set locator_size=128 --set keypose_phase=continued)
 python3 -m grmg.cli train policy --data "$DATA" --out "$OUT/trunk-gpu" "${POLICY[@]}" --steps "$STEPS" --device cuda \
   --feature-jobs "$JOBS" $(resume "$OUT/trunk-gpu")
 python3 -m grmg.cli train policy --data "$DATA" --out "$OUT/policy-gpu" "${POLICY[@]}" --set locator_head=cells \

@@ -10,7 +10,9 @@
 #    runs of 2000 steps on the policy's training set (lr 2e-4, then 1e-4), with every sample at the
 #    one timestep its one-step sampler evaluates and the static frame 3 steps back as a second input
 #    (grmg/goalgen/config.py says why),
-# 3. the `cpu` policy with a keypose input and a locator (its preset steps and batch), the
+# 3. the `cpu` policy with a keypose input and a locator (its preset steps and batch), each step
+#    trained with the keypose of the gripper phase it continues, as the agent holds it
+#    (keypose_phase, grmg/policy/config.py says why), the
 #    backbone-feature cache filled by JOBS processes first (default: one per core), then its
 #    locator stage: a fresh locator (the `cells` head) alone, trained on that policy with the rest
 #    frozen (grmg/policy/locator.py says why it cannot learn inside the first run),
@@ -40,7 +42,7 @@ grmg train goalgen --data "$WORK/data" --out "$WORK/goalgen_second" "${GOALGEN[@
 grmg train goalgen --data "$WORK/data" --out "$WORK/goalgen" "${GOALGEN[@]}" --lr 1e-4 --init "$WORK/goalgen_second" \
   --quiet $(resume "$WORK/goalgen")
 
-POLICY=(--config cpu --set keypose_input=true --set w_keypose=0.1 --set locator_size=128)
+POLICY=(--config cpu --set keypose_input=true --set w_keypose=0.1 --set locator_size=128 --set keypose_phase=continued)
 grmg train policy --data "$WORK/data" --out "$WORK/trunk" "${POLICY[@]}" --feature-jobs "$JOBS" --quiet $(resume "$WORK/trunk")
 LOCATOR=(--set locator_head=cells)  # the stage's own locator: a mixture over the cells (grmg/policy/locator.py)
 grmg train policy --data "$WORK/data" --out "$WORK/policy" "${POLICY[@]}" "${LOCATOR[@]}" --stage locator \
