@@ -66,6 +66,7 @@ from tables import (  # noqa: E402  (this folder's table module)
     markdown_table,
 )
 
+from grmg.checkpoint import file_digest  # noqa: E402
 from grmg.pretrained import pretrained_dir  # noqa: E402
 from grmg.signals import sigterm_as_interrupt  # noqa: E402
 
@@ -249,7 +250,7 @@ def _record(out: Path) -> dict | None:
 @functools.cache
 def shipped_digest(kind: str) -> str:
     """The first 10 hex digits of the sha256 of the shipped `kind` checkpoint's weights."""
-    return hashlib.sha256((pretrained_dir(SHIPPED, kind) / "model.safetensors").read_bytes()).hexdigest()[:10]
+    return file_digest(pretrained_dir(SHIPPED, kind) / "model.safetensors")[:10]
 
 
 def shipped_by_content(argv: list) -> list:
