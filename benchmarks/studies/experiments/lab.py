@@ -109,8 +109,10 @@ SCALE_HELP = (
 )
 
 # The shipped default's training flags (benchmarks/release/train_default.sh: POLICY, LOCATOR, GOALGEN).
-POLICY_RECIPE = ["--set", "keypose_input=true", "--set", "w_keypose=0.1", "--set", "locator_size=128"]
-POLICY_RECIPE += ["--set", "keypose_phase=continued"]
+POLICY_RECIPE = [
+    *["--set", "keypose_input=true", "--set", "w_keypose=0.1", "--set", "locator_size=128"],
+    *["--set", "keypose_phase=continued"],
+]
 LOCATOR_RECIPE = ["--set", "locator_head=cells"]
 GOALGEN_RECIPE = [
     *["--steps", "2000", "--warmup-steps", "50"],
