@@ -21,6 +21,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "experiments"))
 import lab
+import scarcity
 import tables
 from _task_reports import task_report
 from _train_worker import ENDLESS_STEPS, ENDLESS_TOY, wait_until_logged
@@ -187,6 +188,20 @@ def test_steps_using_the_shipped_checkpoints_are_named_by_their_weights(tmp_path
     assert x._named("evals", "tasks", ["eval", "--goalgen", "default"]) == x._named(
         "evals", "tasks", ["eval", "--goalgen", f"default@{digest(shipped, 'goalgen')}"]
     )  # the goal generator is the same one
+
+
+def test_scarcitys_text_only_row_is_the_tenth_policy_without_goal_image_and_no_goal_generator(
+    tmp_path, monkeypatch
+) -> None:
+    x = lab.Lab("probe", argparse.Namespace(scale="shipped", seeds=2, workers=1, work=tmp_path, only=None))
+    steps = []
+    monkeypatch.setattr(x, "_step", lambda kind, label, out, argv, make=None: steps.append((kind, argv)) or {})
+    agent, policy, goalgen = scarcity.models(x, scarcity.TEXT_ONLY, 1)
+    assert agent == "grmg" and goalgen is None and Path(policy).name.startswith("policy-locator-s1-")
+    trained = [argv for kind, argv in steps if kind == "train"]
+    assert [a[a.index("--stage") + 1] for a in trained] == ["finetune", "locator"]  # the trunk, then its locator
+    assert all("--no-goal-image" in a and a[a.index("--fraction") + 1] == "0.1" for a in trained)
+    assert [kind for kind, _ in steps] == ["data", "train", "train"]  # no goal generator, no composed folder
 
 
 MICRO = lab.Scale("tiny", 32, 2, 1, 1, 1, 1, 1, 1, 1)

@@ -14,9 +14,14 @@ hard links); then
   GR-MG, 10%, no partial data the goal generator on the 10%; the policy finetuned on the 10% from
                               scratch (the paper's "w/o part. ann. data", here without either kind)
   GR-MG, 100% (reference)     the ablations experiment's GR-MG (shared when --work is shared)
+  w/o goal image, 10%         the text-only policy (`--no-goal-image`) finetuned on the 10%, no goal
+                              generator: not in the paper's table, but the ablation that says
+                              whether the goal image pays where labels are scarce, since a policy
+                              that reads no goal cannot learn from play without text
 
 each on chains of 5 on D (and single tasks on D where the scale has them), with the scripted expert
-(ceiling) and the random agent (floor) on the same chains. The paper's own ablation leaves the goal
+(ceiling) and the random agent (floor) on the same chains; the reading compares GR-MG with partial
+data against the text-only policy as well as the paper's rows with each other. The paper's own ablation leaves the goal
 generator as it is and takes only the play data away from the policy; this one takes both kinds of
 partial data away. Writes benchmarks/results/experiments/scarcity.{json,md}.
 """
@@ -28,6 +33,7 @@ import tables
 
 WITH, WITHOUT, FULL = "GR-MG, 10% + partial data", "GR-MG, 10%, no partial data", "GR-MG, 100% (reference)"
 PAPER = {FULL: 4.04, WITH: 3.11, WITHOUT: 2.33}  # the paper's order, best first
+TEXT_ONLY = "w/o goal image, 10%"  # not in the paper's table
 BOUNDS = {tables.CEILING: "expert", tables.FLOOR: "random"}
 
 
@@ -36,6 +42,8 @@ def models(x: lab.Lab, label: str, seed: int) -> tuple:
     if label in BOUNDS:
         return BOUNDS[label], None, None
     full = x.data("full", seed)
+    if label == TEXT_ONLY:
+        return "grmg", x.policy(full, seed, fraction=0.1, goal_image=False), None
     if label == FULL:
         return "grmg", x.policy(full, seed), x.goalgen(full, seed)
     tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
@@ -56,16 +64,16 @@ def evaluate(x: lab.Lab, label: str, seed: int) -> tuple[dict, dict | None, floa
 
 def main() -> None:
     x = lab.Lab("scarcity", lab.parse_args(__doc__, rows=True))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, *BOUNDS]}
+    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, TEXT_ONLY, *BOUNDS]}
     tasks: dict[str, list[dict]] = {k: [] for k in rows}
-    losses: dict[str, list[float | None]] = {k: [] for k in PAPER}
+    losses: dict[str, list[float | None]] = {k: [] for k in [*PAPER, TEXT_ONLY]}
     sizes = {}
     for seed in x.seeds:
         full, play, hand = x.data("full", seed), x.data("play", seed), x.data("hand", seed)
         tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
         sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
         sizes[seed]["hand"] = x.sizes(hand)
-        for label in x.rows([WITHOUT, WITH, *BOUNDS, FULL], seed):  # the cheapest first
+        for label in x.rows([TEXT_ONLY, WITHOUT, WITH, *BOUNDS, FULL], seed):  # the cheapest first
             if done := x.row(label, seed, evaluate, x, label, seed):
                 rows[label].append(done[0])
                 tasks[label].append(done[1])
@@ -73,14 +81,20 @@ def main() -> None:
                     losses[label].append(done[2])
     title = "Table I (bottom): 10% of the fully-annotated data, with and without the partially-annotated data"
     fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items() if k not in x.missing)
+    rows, tasks = x.complete(rows), x.complete(tasks) if x.scale.resets else None
+    against = (
+        f"Against the text-only policy on the same 10%: {tables.versus_first(rows, [WITH, TEXT_ONLY], tasks)}\n\n"
+        if WITH in rows and TEXT_ONLY in rows
+        else ""
+    )
     x.write_chains(
         title,
-        x.complete(rows),
+        rows,
         {k: v for k, v in PAPER.items() if k not in x.missing},
         {"data": sizes, "final_policy_loss": losses},
-        note=f"Last logged training loss of each policy per seed (its fit to its own training data, "
+        note=f"{against}Last logged training loss of each policy per seed (its fit to its own training data, "
         f"not a held-out score; lower is better; none for the shipped default): {fit}.\n",
-        tasks=x.complete(tasks) if x.scale.resets else None,
+        tasks=tasks,
     )
 
 
