@@ -11,6 +11,6 @@ def task_report(make_agent, variant: str, tasks: list[str], resets: int, seed: i
     """The JSON report of `make_agent` on `tasks` of `variant`, `resets` resets each from `seed`."""
     env = EnvConfig(variant=variant, image_size=64, render=False)
     report = evaluate_tasks(
-        make_agent, resets=resets, seed=seed, tasks=tasks, max_steps=max_steps, env_config=env, progress=False
+        make_agent, variant, resets=resets, seed=seed, tasks=tasks, max_steps=max_steps, env_config=env, progress=False
     )
     return report.to_json()

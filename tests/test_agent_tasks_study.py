@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 STUDY = Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "agent_tasks.py"
 
 
@@ -50,18 +52,25 @@ def test_two_rows_are_compared_attempt_by_attempt_on_the_same_resets() -> None:
     from _task_reports import task_report
 
     from grmg.agents.baselines import RandomAgent
+    from grmg.evaluation.tasks import outcomes, paired_difference
     from grmg.sim.expert import ExpertAgent
 
     names = ["turn_on_light", "lift_red_block"]
     expert = task_report(ExpertAgent, "A", names, resets=3, seed=2, max_steps=150)
     rushed = task_report(RandomAgent, "A", names, resets=3, seed=2, max_steps=30)
-    d = agent_tasks.paired(expert, rushed)
+    d = paired_difference(expert, rushed)
     wins = [{(a["task"], a["seed"]): a["success"] for a in r["attempts"]} for r in (expert, rushed)]
     assert d["only_a"] == sum(wins[0][k] and not wins[1][k] for k in wins[0])
     assert d["only_b"] == sum(wins[1][k] and not wins[0][k] for k in wins[0])
     assert d["points"] == 100 * (d["only_a"] - d["only_b"]) / 6
     low, high = d["interval"]
-    assert low <= d["points"] <= high and agent_tasks.paired(expert, rushed)["interval"] == (low, high)  # seeded
-    assert agent_tasks.paired(agent_tasks.summary(expert), rushed) is None  # no per-attempt records
+    assert low <= d["points"] <= high and paired_difference(expert, rushed)["interval"] == (low, high)  # seeded
+    assert paired_difference(agent_tasks.summary(expert), rushed) is None  # no per-attempt records
+    # the compact record a committed table keeps pairs as the attempts do
+    compact = {**agent_tasks.summary(expert), "outcomes": outcomes(expert)}
+    assert paired_difference(compact, rushed) == d and len(outcomes(expert)["lift_red_block"]) == 3
+    elsewhere = task_report(RandomAgent, "A", names, resets=3, seed=5, max_steps=30)
+    with pytest.raises(ValueError, match=r"must share their resets .*\('A', 2, 3\) != \('A', 5, 3\)"):
+        paired_difference(expert, elsewhere)
     table = "\n".join(agent_tasks.paired_lines({"grmg": {"tasks_A": expert}, "copy": {"tasks_A": rushed}}, ["A"]))
     assert f"| copy | A | {d['points']:+.1f} | {d['only_a']} | {d['only_b']} |" in table

@@ -5,11 +5,13 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from grmg.agents.baselines import RandomAgent, ReplayAgent
 from grmg.evaluation.chain import ChainResult
 from grmg.evaluation.chains import evaluate, summarise
 from grmg.evaluation.tasks import evaluate_tasks
+from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
 from grmg.sim.runner import SubtaskResult
 from grmg.sim.tasks import TASKS
@@ -84,6 +86,18 @@ def test_single_tasks_from_the_same_feasible_resets_for_every_agent():
     assert [(a.task, a.seed) for a in floor.attempts] == [(a.task, a.seed) for a in expert.attempts]
     assert floor.mean_task_success < expert.mean_task_success
     assert {"per_task", "mean_task_success"} <= set(floor.to_json())
+
+
+def test_a_simulator_config_of_another_variant_than_the_report_names_is_refused():
+    # the report would name D and run on A, and pair with D's resets
+    with pytest.raises(ValueError, match=r"variant 'D' but env_config\.variant 'A'"):
+        evaluate_tasks(ExpertAgent, variant="D", resets=1, tasks=SOME[:1], env_config=EnvConfig("A"), progress=False)
+    with pytest.raises(ValueError, match=r"variant 'D' but env_config\.variant 'B'"):
+        evaluate(ExpertAgent, variant="D", chains=1, env_config=EnvConfig("B", render=False), progress=False)
+    report = evaluate_tasks(
+        ExpertAgent, variant="A", resets=1, tasks=SOME[:1], env_config=EnvConfig("A", render=False), progress=False
+    )
+    assert report.variant == "A" and report.mean_task_success == 1.0
 
 
 def test_single_tasks_in_two_workers_equal_one_process():

@@ -30,11 +30,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))  # this checkout's grmg, which its `grmg eval` commands run (cwd=ROOT)
+from grmg.evaluation.tasks import paired_difference  # noqa: E402
+
 GOAL_SOURCES = {"grmg": "generated", "oracle": "oracle", "copy": "copy", "blank": "blank"}
 
 
@@ -92,22 +93,6 @@ def summary(report: dict) -> dict:
     return {k: v for k, v in report.items() if k not in ("attempts", "results")}
 
 
-def paired(a: dict, b: dict) -> dict | None:
-    """Two single-task reports on the same resets, attempt by attempt: a's success minus b's in
-    points, how many attempts only a or only b solved, and a 95% interval of the difference from
-    10,000 bootstrap resamples of the attempts (seeded, so a rerun writes the same table). None
-    where either report has no per-attempt records (a committed summary)."""
-    if "attempts" not in a or "attempts" not in b:
-        return None
-    wins = [{(t["task"], t["seed"]): bool(t["success"]) for t in r["attempts"]} for r in (a, b)]
-    keys = sorted(wins[0].keys() & wins[1].keys())
-    diffs = np.array([int(wins[0][k]) - int(wins[1][k]) for k in keys], dtype=float)
-    means = diffs[np.random.default_rng(0).integers(0, len(diffs), (10_000, len(diffs)))].mean(1)
-    low, high = np.percentile(means, [2.5, 97.5])
-    only = int((diffs > 0).sum()), int((diffs < 0).sum())
-    return {"points": 100 * diffs.mean(), "only_a": only[0], "only_b": only[1], "interval": (100 * low, 100 * high)}
-
-
 def paired_lines(results: dict[str, dict[str, dict]], variants: list[str]) -> list[str]:
     """The generated goals against each other goal source on the same resets (what the goal image
     is worth, with how sure that is)."""
@@ -115,7 +100,7 @@ def paired_lines(results: dict[str, dict[str, dict]], variants: list[str]) -> li
     for other in (a for a in GOAL_SOURCES if a != "grmg" and a in results):
         for v in variants:
             ours, theirs = results.get("grmg", {}).get(f"tasks_{v}"), results[other].get(f"tasks_{v}")
-            if ours and theirs and (d := paired(ours, theirs)):
+            if ours and theirs and (d := paired_difference(ours, theirs)):
                 interval = "[{:+.1f}, {:+.1f}]".format(*(round(x, 1) + 0.0 for x in d["interval"]))  # no "-0.0"
                 rows.append(f"| {other} | {v} | {d['points']:+.1f} | {d['only_a']} | {d['only_b']} | {interval} |")
     if not rows:

@@ -88,6 +88,17 @@ def run_settings(
     }
 
 
+def variant_config(variant: str, env_config: EnvConfig | None) -> EnvConfig:
+    """The simulator config of a run on ``variant``: ``env_config`` where given, else one that does
+    not render. A given config must be of ``variant``: the report names ``variant``, and a report that
+    names another variant than it ran on pairs with the wrong resets."""
+    if env_config is None:
+        return EnvConfig(variant=variant, render=False)
+    if env_config.variant != variant:
+        raise ValueError(f"variant {variant!r} but env_config.variant {env_config.variant!r}: give both the same")
+    return env_config
+
+
 def agent_name(make_agent: Callable[[int], Agent]) -> str:
     """An agent class's or factory's ``name`` (the report's), without building an agent."""
     return str(getattr(make_agent, "name", getattr(make_agent, "__name__", "agent")))
@@ -113,7 +124,7 @@ def evaluate(
     outcome depends on nothing but its seed, so ``workers`` processes (each with its own simulator,
     and its own models when ``make_agent`` is a factory) give the same report as one. ``tasks``
     restricts every chain to those tasks."""
-    config = env_config or EnvConfig(variant=variant, render=False)
+    config = variant_config(variant, env_config)
     seeds = [seed + i for i in range(chains)]
     name = agent_name(make_agent)
     started = time.perf_counter()

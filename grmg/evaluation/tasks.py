@@ -20,7 +20,7 @@ from functools import partial
 import numpy as np
 from tqdm import tqdm
 
-from grmg.evaluation.chains import agent_name, per_task_lines, run_settings
+from grmg.evaluation.chains import agent_name, per_task_lines, run_settings, variant_config
 from grmg.evaluation.parallel import run_jobs
 from grmg.sim.demos import SetupFailed, prepare
 from grmg.sim.env import EnvConfig, TabletopEnv
@@ -110,7 +110,7 @@ def evaluate_tasks(
     names = list(tasks or TASKS)
     for name in names:
         get_task(name)  # a clear error for an unknown name before any simulation
-    config = env_config or EnvConfig(variant=variant, render=False)
+    config = variant_config(variant, env_config)
     items = [(name, seed + r) for name in names for r in range(resets)]
     agent = agent_name(make_agent)
     started = time.perf_counter()
@@ -131,3 +131,38 @@ def evaluate_tasks(
     mean = float(np.mean([v["rate"] for v in per_task.values()]))
     settings = run_settings(config, seed, max_steps, instructions, workers, names)
     return TaskReport(agent, variant, resets, per_task, mean, settings, time.perf_counter() - started, attempts)
+
+
+def outcomes(report: dict) -> dict[str, str] | None:
+    """A single-task report's attempts as one string a task, "1" for a success and "0" for a failure
+    in the order of the attempts' resets: what `paired_difference` compares, few enough bytes for a
+    committed table to keep beside its summary. None for a report that kept neither."""
+    if "outcomes" in report:
+        return report["outcomes"]
+    if "attempts" not in report:
+        return None
+    out: dict[str, str] = {}
+    for a in sorted(report["attempts"], key=lambda a: a["seed"]):
+        out[a["task"]] = out.get(a["task"], "") + ("1" if a["success"] else "0")
+    return out
+
+
+def paired_difference(a: dict, b: dict, resamples: int = 10_000) -> dict | None:
+    """Two single-task reports on the same resets, attempt by attempt: a's success minus b's in points,
+    how many attempts only a or only b solved, and a 95% interval of the difference from `resamples`
+    bootstrap resamples of the attempts (seeded, so a rerun writes the same table). Pairing by
+    position is pairing by reset, since an attempt's reset depends on nothing but its task, variant,
+    ``--seed`` and index; reports on other resets are refused. None where either report kept no
+    per-attempt record."""
+    wins = outcomes(a), outcomes(b)
+    if wins[0] is None or wins[1] is None:
+        return None
+    where = [(r["variant"], r["settings"]["seed"], r["resets"]) for r in (a, b)]
+    if where[0] != where[1]:
+        raise ValueError(f"paired reports must share their resets (variant, seed, resets): {where[0]} != {where[1]}")
+    shared = sorted(task for task in wins[0] if task in wins[1])  # by (task, reset): what the resamples index
+    diffs = np.array([int(x) - int(y) for t in shared for x, y in zip(wins[0][t], wins[1][t], strict=True)], float)
+    means = diffs[np.random.default_rng(0).integers(0, len(diffs), (resamples, len(diffs)))].mean(1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    only = int((diffs > 0).sum()), int((diffs < 0).sum())
+    return {"points": 100 * diffs.mean(), "only_a": only[0], "only_b": only[1], "interval": (100 * low, 100 * high)}
