@@ -30,6 +30,7 @@ import grmg.pretrained
 from grmg.agents.baselines import RandomAgent
 from grmg.checkpoint import latest_checkpoint, step_dir
 from grmg.evaluation.chains import evaluate
+from grmg.evaluation.tasks import outcomes, paired_difference
 from grmg.sim.env import EnvConfig
 from grmg.sim.expert import ExpertAgent
 
@@ -113,13 +114,35 @@ def test_the_first_agent_is_compared_with_each_other_by_its_gap_and_spread(repor
     assert text.startswith(f"hurried expert minus random: {gap:+.2f} in average length (per seed {gap:+.2f})")
     assert f"than one standard error of the chains ({se:.2f})" in text
     points = 100 * (task_reports["hurried expert"]["mean_task_success"] - task_reports["random"]["mean_task_success"])
-    assert f"{points:+.1f} points of single-task success" in text
+    d = paired_difference(task_reports["hurried expert"], task_reports["random"])
+    low, high = (round(x, 1) + 0.0 for x in d["interval"])
+    assert f"{points:+.1f} points of single-task success (per seed {points:+.1f} [{low:+.1f}, {high:+.1f}]; " in text
+    summaries = {k: [{f: v for f, v in r.items() if f != "attempts"}] for k, r in task_reports.items()}
+    assert "[" not in tables.versus_first(rows, ["hurried expert", "random"], summaries)  # nothing to pair by
     # Two seeds: the spread is the larger sd over seeds of the two rows, and the gaps are paired.
     low = {**reports["hurried expert"], "avg_len": reports["hurried expert"]["avg_len"] - 1.0}
     two = {"hurried expert": [reports["hurried expert"], low], "random": [reports["random"], reports["random"]]}
     text = tables.versus_first(two, ["hurried expert", "random"])
     assert f"per seed {gap:+.2f}, {gap - 1:+.2f}" in text and "than the seeds' spread (0.71)" in text
     assert "points" not in text
+
+
+def test_a_single_task_reports_outcomes_are_kept_and_added_to_a_marker_written_without(
+    task_reports, tmp_path, monkeypatch
+) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    x = lab.Lab("probe", _micro(tmp_path / "w"))
+    out = tmp_path / "w" / "evals" / "tasks-random-s0-0123456789.json"
+    out.parent.mkdir(parents=True)
+    out.write_text(json.dumps(task_reports["random"]))
+    report = lab.Lab._report(out)
+    assert "attempts" not in report and report["outcomes"] == outcomes(task_reports["random"])
+    before = {k: v for k, v in report.items() if k != "outcomes"}
+    marker = out.with_name(out.name + ".done.json")
+    marker.write_text(json.dumps({"kind": "eval", "label": "tasks", "out": str(out), "report": before, "wall_s": 1}))
+    assert x._reuse("tasks", out, marker)["report"] == report
+    out.unlink()  # recorded elsewhere (--from-results): the report as recorded
+    assert x._reuse("tasks", out, marker)["report"] == before
 
 
 def test_single_task_success_gets_its_own_column(reports, task_reports) -> None:

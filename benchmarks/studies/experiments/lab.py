@@ -67,6 +67,7 @@ from tables import (  # noqa: E402  (this folder's table module)
 )
 
 from grmg.checkpoint import file_digest  # noqa: E402
+from grmg.evaluation.tasks import outcomes  # noqa: E402
 from grmg.pretrained import pretrained_dir  # noqa: E402
 from grmg.signals import sigterm_as_interrupt  # noqa: E402
 
@@ -231,6 +232,12 @@ def wall_cell(step: dict) -> str:
     if step.get("resumed"):
         notes.append("the resumed part only")
     return f"{step['wall_s']:.0f}" + (f" ({', '.join(notes)})" if notes else "")
+
+
+def _without_outcomes(report: dict) -> bool:
+    """Whether a single-task report lacks the outcomes a marker now keeps (one written before markers
+    kept them): its eval file, where there is one, has them."""
+    return "mean_task_success" in report and "outcomes" not in report
 
 
 def _restored(marker: Path) -> bool:
@@ -399,7 +406,8 @@ class Lab:
 
     def _reuse(self, label: str, out: Path, marker: Path) -> dict:
         done = json.loads(marker.read_text())
-        if done["kind"] == "eval" and "report" not in done:  # a marker written before markers kept it
+        stale = "report" not in done or (_without_outcomes(done["report"]) and out.exists())
+        if done["kind"] == "eval" and stale:  # a marker written before markers kept the report, or its outcomes
             done["report"] = self._report(out)
         if all(st.get("out") != str(out) for st in self.steps):  # once, however many seeds or rows share it
             self.steps.append({**done, "label": label, "reused": True, **self.final_loss(out)})
@@ -777,8 +785,12 @@ class Lab:
 
     @staticmethod
     def _report(out: Path) -> dict:
-        """An evaluation's report without its per-chain or per-attempt records (what tables and markers keep)."""
-        return {k: v for k, v in json.loads(out.read_text()).items() if k not in ("results", "attempts")}
+        """An evaluation's report without its per-chain or per-attempt records (what tables and markers
+        keep); a single-task report keeps its attempts' outcomes in their compact form instead, by which a
+        table compares two rows attempt by attempt (`tables.versus_first`)."""
+        full = json.loads(out.read_text())
+        report = {k: v for k, v in full.items() if k not in ("results", "attempts")}
+        return {**report, "outcomes": outcomes(full)} if "attempts" in full else report
 
     def bounds(self, seed: int) -> dict[str, dict]:
         """The scripted expert (ceiling) and the random agent (floor) on the chains every agent of

@@ -13,6 +13,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # benchmarks/: the shared report.py
 from report import markdown_table
 
+from grmg.evaluation.tasks import paired_difference
+
 CEILING, FLOOR = "scripted expert (ceiling)", "random agent (floor)"
 
 
@@ -110,14 +112,23 @@ def versus_first(rows: dict[str, list[dict]], expected: list[str], tasks: dict[s
             f"{verdict} than {what} ({spread:.2f})"
         )
         if tasks and tasks.get(first) and tasks.get(other):
-            points = [
-                100 * (a["mean_task_success"] - b["mean_task_success"])
-                for a, b in zip(tasks[first], tasks[other], strict=True)
-            ]
-            text += f"; {statistics.fmean(points):+.1f} points of single-task success (per seed "
-            text += ", ".join(f"{p:+.1f}" for p in points) + ")"
+            text += f"; {single_tasks_versus(tasks[first], tasks[other])}"
         parts.append(text)
     return "; ".join(parts) + "."
+
+
+def single_tasks_versus(ours: list[dict], theirs: list[dict]) -> str:
+    """Two rows' single-task success per seed, paired: the gap in points, and where both reports kept
+    their outcomes the 95% interval of the attempts' paired differences (`paired_difference`), which
+    says whether one seed's gap is more than its resets' luck."""
+    pairs = list(zip(ours, theirs, strict=True))
+    gaps = [100 * (a["mean_task_success"] - b["mean_task_success"]) for a, b in pairs]
+    cells = [f"{g:+.1f}" for g in gaps]
+    for i, d in enumerate(paired_difference(a, b) for a, b in pairs):
+        if d:
+            cells[i] += " [{:+.1f}, {:+.1f}]".format(*(round(x, 1) + 0.0 for x in d["interval"]))  # no "-0.0"
+    why = "; in brackets the 95% interval of the attempts' paired differences" if "[" in "".join(cells) else ""
+    return f"{statistics.fmean(gaps):+.1f} points of single-task success (per seed {', '.join(cells)}{why})"
 
 
 MODEL_PX = {"tiny": 16, "cpu": 64, "gpu": 128}  # the goal generator configs' image sizes
