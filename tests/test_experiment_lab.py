@@ -247,6 +247,23 @@ def test_invocations_sharing_a_work_folder_run_a_step_once(tmp_path, monkeypatch
     assert len(list(folders[0].glob("*.mcap"))) == 2
 
 
+def test_scarcitys_table_sizes_the_data_made_so_far_and_a_row_makes_only_its_own(
+    reports, tmp_path, monkeypatch
+) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    assert scarcity.data_sizes(lab.Lab("probe", _micro(tmp_path, table_only=True)), 0) == {}  # nothing yet, no error
+    lab.Lab("probe", _micro(tmp_path)).data("full", 0)
+    sizes = scarcity.data_sizes(lab.Lab("probe", _micro(tmp_path, table_only=True)), 0)
+    assert list(sizes) == ["all demos (A-C)"] and sizes["all demos (A-C)"]["full"]["episodes"] == 2
+    # a run of the text-only row alone: the script around its row (not run here) makes no play or hand data
+    monkeypatch.setattr(sys, "argv", ["scarcity.py", "--scale", "micro", "--work", str(tmp_path), "--only", "0"])
+    monkeypatch.setattr(sys, "argv", [*sys.argv, "--row", scarcity.TEXT_ONLY])
+    made = []
+    monkeypatch.setattr(lab.Lab, "row", lambda self, label, *a: made.append(label) or (reports["random"], None, 0.1))
+    scarcity.main()
+    assert made == [scarcity.TEXT_ONLY] and not list(tmp_path.glob("data/play-*")) + list(tmp_path.glob("data/hand-*"))
+
+
 def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     x = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))

@@ -28,6 +28,8 @@ partial data away. Writes benchmarks/results/experiments/scarcity.{json,md}.
 
 from __future__ import annotations
 
+import contextlib
+
 import lab
 import tables
 
@@ -62,6 +64,23 @@ def evaluate(x: lab.Lab, label: str, seed: int) -> tuple[dict, dict | None, floa
     return chains, tasks, x.final_loss(policy).get("final_loss") if policy and policy != lab.SHIPPED else None
 
 
+def data_sizes(x: lab.Lab, seed: int) -> dict[str, dict]:
+    """Episodes and frames of each data part of `seed`, after its rows, so that a run of some rows
+    (`--only SEED --row LABEL`) makes only the data those rows train on; under --table-only a part not
+    made yet is left out, as its rows are."""
+    parts = {
+        "all demos (A-C)": lambda: x.data("full", seed),
+        "10% demos": lambda: x.compose(f"full10-s{seed}", [x.data("full", seed)], fraction=0.1),
+        "play": lambda: x.data("play", seed),
+        "hand": lambda: x.data("hand", seed),
+    }
+    out = {}
+    for name, part in parts.items():
+        with contextlib.suppress(lab.NotDone):
+            out[name] = x.sizes(part())
+    return out
+
+
 def main() -> None:
     x = lab.Lab("scarcity", lab.parse_args(__doc__, rows=True))
     rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, TEXT_ONLY, *BOUNDS]}
@@ -69,16 +88,14 @@ def main() -> None:
     losses: dict[str, list[float | None]] = {k: [] for k in [*PAPER, TEXT_ONLY]}
     sizes = {}
     for seed in x.seeds:
-        full, play, hand = x.data("full", seed), x.data("play", seed), x.data("hand", seed)
-        tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
-        sizes[seed] = {"all demos (A-C)": x.sizes(full), "10% demos": x.sizes(tenth), "play": x.sizes(play)}
-        sizes[seed]["hand"] = x.sizes(hand)
         for label in x.rows([TEXT_ONLY, WITHOUT, WITH, *BOUNDS, FULL], seed):  # the cheapest first
             if done := x.row(label, seed, evaluate, x, label, seed):
                 rows[label].append(done[0])
                 tasks[label].append(done[1])
                 if label in losses:
                     losses[label].append(done[2])
+        if x.only is None:  # a table is written: what the seed's rows trained on
+            sizes[seed] = data_sizes(x, seed)
     title = "Table I (bottom): 10% of the fully-annotated data, with and without the partially-annotated data"
     fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items() if k not in x.missing)
     rows, tasks = x.complete(rows), x.complete(tasks) if x.scale.resets else None
