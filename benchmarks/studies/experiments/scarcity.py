@@ -21,9 +21,9 @@ hard links); then
 
 each on chains of 5 on D (and single tasks on D where the scale has them), with the scripted expert
 (ceiling) and the random agent (floor) on the same chains; the reading compares GR-MG with partial
-data against the text-only policy as well as the paper's rows with each other. The paper's own ablation leaves the goal
-generator as it is and takes only the play data away from the policy; this one takes both kinds of
-partial data away. Writes benchmarks/results/experiments/scarcity.{json,md}.
+data against the text-only policy as well as the paper's rows with each other. The paper's own
+ablation leaves the goal generator as it is and takes only the play data away from the policy; this
+one takes both kinds of partial data away. Writes benchmarks/results/experiments/scarcity.{json,md}.
 """
 
 from __future__ import annotations
