@@ -34,7 +34,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # this checkout's grmg, which its `grmg eval` commands run (cwd=ROOT)
-from grmg.evaluation.tasks import paired_difference  # noqa: E402
+from grmg.evaluation.tasks import interval_text, paired_difference  # noqa: E402
 
 GOAL_SOURCES = {"grmg": "generated", "oracle": "oracle", "copy": "copy", "blank": "blank"}
 
@@ -101,8 +101,8 @@ def paired_lines(results: dict[str, dict[str, dict]], variants: list[str]) -> li
         for v in variants:
             ours, theirs = results.get("grmg", {}).get(f"tasks_{v}"), results[other].get(f"tasks_{v}")
             if ours and theirs and (d := paired_difference(ours, theirs)):
-                interval = "[{:+.1f}, {:+.1f}]".format(*(round(x, 1) + 0.0 for x in d["interval"]))  # no "-0.0"
-                rows.append(f"| {other} | {v} | {d['points']:+.1f} | {d['only_a']} | {d['only_b']} | {interval} |")
+                cells = [other, v, f"{d['points']:+.1f}", str(d["only_a"]), str(d["only_b"]), interval_text(d)]
+                rows.append(f"| {' | '.join(cells)} |")
     if not rows:
         return []
     return [

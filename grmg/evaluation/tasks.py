@@ -166,3 +166,8 @@ def paired_difference(a: dict, b: dict, resamples: int = 10_000) -> dict | None:
     low, high = np.percentile(means, [2.5, 97.5])
     only = int((diffs > 0).sum()), int((diffs < 0).sum())
     return {"points": 100 * diffs.mean(), "only_a": only[0], "only_b": only[1], "interval": (100 * low, 100 * high)}
+
+
+def interval_text(difference: dict) -> str:
+    """A `paired_difference`'s 95% interval as a table writes it, "[-19.5, -5.0]" (never "-0.0")."""
+    return "[{:+.1f}, {:+.1f}]".format(*(round(x, 1) + 0.0 for x in difference["interval"]))

@@ -13,7 +13,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # benchmarks/: the shared report.py
 from report import markdown_table
 
-from grmg.evaluation.tasks import paired_difference
+from grmg.evaluation.tasks import interval_text, paired_difference
 
 CEILING, FLOOR = "scripted expert (ceiling)", "random agent (floor)"
 
@@ -123,11 +123,9 @@ def single_tasks_versus(ours: list[dict], theirs: list[dict]) -> str:
     says whether one seed's gap is more than its resets' luck."""
     pairs = list(zip(ours, theirs, strict=True))
     gaps = [100 * (a["mean_task_success"] - b["mean_task_success"]) for a, b in pairs]
-    cells = [f"{g:+.1f}" for g in gaps]
-    for i, d in enumerate(paired_difference(a, b) for a, b in pairs):
-        if d:
-            cells[i] += " [{:+.1f}, {:+.1f}]".format(*(round(x, 1) + 0.0 for x in d["interval"]))  # no "-0.0"
-    why = "; in brackets the 95% interval of the attempts' paired differences" if "[" in "".join(cells) else ""
+    differences = [paired_difference(a, b) for a, b in pairs]
+    cells = [f"{g:+.1f}" + (f" {interval_text(d)}" if d else "") for g, d in zip(gaps, differences, strict=True)]
+    why = "; in brackets the 95% interval of the attempts' paired differences" if any(differences) else ""
     return f"{statistics.fmean(gaps):+.1f} points of single-task success (per seed {', '.join(cells)}{why})"
 
 
