@@ -256,8 +256,8 @@ def test_scarcitys_table_sizes_the_data_made_so_far_and_a_row_makes_only_its_own
     sizes = scarcity.data_sizes(lab.Lab("probe", _micro(tmp_path, table_only=True)), 0)
     assert list(sizes) == ["all demos (A-C)"] and sizes["all demos (A-C)"]["full"]["episodes"] == 2
     # a run of the text-only row alone: the script around its row (not run here) makes no play or hand data
-    monkeypatch.setattr(sys, "argv", ["scarcity.py", "--scale", "micro", "--work", str(tmp_path), "--only", "0"])
-    monkeypatch.setattr(sys, "argv", [*sys.argv, "--row", scarcity.TEXT_ONLY])
+    argv = ["scarcity.py", "--scale", "micro", "--work", str(tmp_path), "--only", "0", "--row", scarcity.TEXT_ONLY]
+    monkeypatch.setattr(sys, "argv", argv)
     made = []
     monkeypatch.setattr(lab.Lab, "row", lambda self, label, *a: made.append(label) or (reports["random"], None, 0.1))
     scarcity.main()

@@ -29,6 +29,7 @@ one takes both kinds of partial data away. Writes benchmarks/results/experiments
 from __future__ import annotations
 
 import contextlib
+from pathlib import Path
 
 import lab
 import tables
@@ -37,6 +38,11 @@ WITH, WITHOUT, FULL = "GR-MG, 10% + partial data", "GR-MG, 10%, no partial data"
 PAPER = {FULL: 4.04, WITH: 3.11, WITHOUT: 2.33}  # the paper's order, best first
 TEXT_ONLY = "w/o goal image, 10%"  # not in the paper's table
 BOUNDS = {tables.CEILING: "expert", tables.FLOOR: "random"}
+
+
+def tenth(x: lab.Lab, seed: int) -> Path:
+    """The folder of the first 10% of each task's demonstrations of `seed` (what `--fraction 0.1` selects)."""
+    return x.compose(f"full10-s{seed}", [x.data("full", seed)], fraction=0.1)
 
 
 def models(x: lab.Lab, label: str, seed: int) -> tuple:
@@ -48,11 +54,10 @@ def models(x: lab.Lab, label: str, seed: int) -> tuple:
         return "grmg", x.policy(full, seed, fraction=0.1, goal_image=False), None
     if label == FULL:
         return "grmg", x.policy(full, seed), x.goalgen(full, seed)
-    tenth = x.compose(f"full10-s{seed}", [full], fraction=0.1)
     if label == WITHOUT:
-        return "grmg", x.policy(full, seed, fraction=0.1), x.goalgen(tenth, seed)
+        return "grmg", x.policy(full, seed, fraction=0.1), x.goalgen(tenth(x, seed), seed)
     pretrained = x.policy(x.data("play", seed), seed, stage="pretrain")
-    with_hand = x.compose(f"full10+hand-s{seed}", [tenth, x.data("hand", seed)])
+    with_hand = x.compose(f"full10+hand-s{seed}", [tenth(x, seed), x.data("hand", seed)])
     return "grmg", x.policy(full, seed, init=pretrained, fraction=0.1), x.goalgen(with_hand, seed)
 
 
@@ -70,7 +75,7 @@ def data_sizes(x: lab.Lab, seed: int) -> dict[str, dict]:
     made yet is left out, as its rows are."""
     parts = {
         "all demos (A-C)": lambda: x.data("full", seed),
-        "10% demos": lambda: x.compose(f"full10-s{seed}", [x.data("full", seed)], fraction=0.1),
+        "10% demos": lambda: tenth(x, seed),
         "play": lambda: x.data("play", seed),
         "hand": lambda: x.data("hand", seed),
     }
