@@ -76,6 +76,7 @@ def test_tables_and_ordering(reports) -> None:
     assert "It matches" in tables.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])
     assert "does not match" in tables.ordering({"a": 1.0, "b": 2.0}, ["a", "b"])
     assert "cannot show" in tables.ordering({"a": 0.0, "b": 0.0}, ["a", "b"])
+    assert "One row alone" in tables.ordering({"a": 1.0, "b": 2.0}, ["a"])
 
 
 def test_write_saves_markdown_and_json_with_settings_and_steps(reports, tmp_path, monkeypatch) -> None:
@@ -262,6 +263,25 @@ def test_scarcitys_table_sizes_the_data_made_so_far_and_a_row_makes_only_its_own
     monkeypatch.setattr(lab.Lab, "row", lambda self, label, *a: made.append(label) or (reports["random"], None, 0.1))
     scarcity.main()
     assert made == [scarcity.TEXT_ONLY] and not list(tmp_path.glob("data/play-*")) + list(tmp_path.glob("data/hand-*"))
+
+
+def test_scarcitys_table_shows_a_row_one_seed_has_run_beside_the_complete_ones(reports, tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    argv = ["scarcity.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
+    monkeypatch.setattr(sys, "argv", argv)
+
+    def row(self, label: str, seed: int, *_):  # the random agent on every seed; the text-only row on seed 0
+        if label == tables.FLOOR or (label == scarcity.TEXT_ONLY and seed == 0):
+            return reports["random"], None, 0.25
+        self.missing.setdefault(label, []).append(seed)
+        return None
+
+    monkeypatch.setattr(lab.Lab, "row", row)
+    scarcity.main()
+    table, later = (tmp_path / "results" / "scarcity.md").read_text().split("rows not on every seed yet")
+    assert f"| {tables.FLOOR} |" in table and scarcity.TEXT_ONLY not in table
+    assert f"| {scarcity.TEXT_ONLY} (seed 0) |" in later
 
 
 def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypatch) -> None:

@@ -88,22 +88,26 @@ def data_sizes(x: lab.Lab, seed: int) -> dict[str, dict]:
 
 def main() -> None:
     x = lab.Lab("scarcity", lab.parse_args(__doc__, rows=True))
-    rows: dict[str, list[dict]] = {k: [] for k in [*PAPER, TEXT_ONLY, *BOUNDS]}
-    tasks: dict[str, list[dict]] = {k: [] for k in rows}
+    chains: dict[str, list[dict]] = {k: [] for k in [*PAPER, TEXT_ONLY, *BOUNDS]}
+    singles: dict[str, list[dict]] = {k: [] for k in chains}
     losses: dict[str, list[float | None]] = {k: [] for k in [*PAPER, TEXT_ONLY]}
     sizes = {}
     for seed in x.seeds:
         for label in x.rows([TEXT_ONLY, WITHOUT, WITH, *BOUNDS, FULL], seed):  # the cheapest first
             if done := x.row(label, seed, evaluate, x, label, seed):
-                rows[label].append(done[0])
-                tasks[label].append(done[1])
+                chains[label].append(done[0])
+                singles[label].append(done[1])
                 if label in losses:
                     losses[label].append(done[2])
         if x.only is None:  # a table is written: what the seed's rows trained on
             sizes[seed] = data_sizes(x, seed)
     title = "Table I (bottom): 10% of the fully-annotated data, with and without the partially-annotated data"
-    fit = "; ".join(f"{k} {', '.join(map(str, v))}" for k, v in losses.items() if k not in x.missing)
-    rows, tasks = x.complete(rows), x.complete(tasks) if x.scale.resets else None
+    fit = "; ".join(
+        f"{k} {', '.join('none' if v is None else str(v) for v in vs)}"
+        for k, vs in losses.items()
+        if k not in x.missing
+    )
+    rows, tasks = x.complete(chains), x.complete(singles) if x.scale.resets else None
     against = (
         f"Against the text-only policy on the same 10%: {tables.versus_first(rows, [WITH, TEXT_ONLY], tasks)}\n\n"
         if WITH in rows and TEXT_ONLY in rows
@@ -117,6 +121,7 @@ def main() -> None:
         note=f"{against}Last logged training loss of each policy per seed (its fit to its own training data, "
         f"not a held-out score; lower is better; none for the shipped default): {fit}.\n",
         tasks=tasks,
+        partial=(x.partial(chains), x.partial(singles) if x.scale.resets else None),
     )
 
 

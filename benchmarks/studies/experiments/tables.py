@@ -208,6 +208,8 @@ def ordering(values: dict[str, float], expected: list[str], digits: int = 2, who
     """Whether `values` fall in the paper's order `expected` (best first), said in a sentence."""
     got = sorted(values, key=lambda k: -values[k])
     listed = ", ".join(f"{k} {values[k]:.{digits}f}" for k in got)
+    if len(expected) < 2:  # a table built over sessions, one of its rows in so far
+        return f"Measured: {listed}. One row alone has no order to hold against {whose}."
     ranked = [values[k] for k in expected]
     if len(set(ranked)) == 1:
         verdict = "cannot show"  # all tied: no order to compare
