@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "experiments"))
+import goal_images
 import lab
 import scarcity
 import tables
@@ -282,6 +283,32 @@ def test_scarcitys_table_shows_a_row_one_seed_has_run_beside_the_complete_ones(r
     table, later = (tmp_path / "results" / "scarcity.md").read_text().split("rows not on every seed yet")
     assert f"| {tables.FLOOR} |" in table and scarcity.TEXT_ONLY not in table
     assert f"| {scarcity.TEXT_ONLY} (seed 0) |" in later
+
+
+def test_table_two_compares_the_rows_every_seed_has_and_lists_the_others_apart(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setitem(tables.LIMITS, "micro", "A probe's scale.")
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    argv = ["goal_images.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
+    monkeypatch.setattr(sys, "argv", argv)
+
+    def row(self, label: str, seed: int, *_):  # w/o progress has run on seed 0 only
+        if label == "w/o progress" and seed == 1:
+            self.missing.setdefault(label, []).append(seed)
+            return None
+        psnr = 15.0 if label == goal_images.COPY else 20.0 + seed
+        scores = {"generated": {"full": {"mse": 100.0, "psnr": psnr, "ssim": 0.5}}}
+        return scores, scores
+
+    monkeypatch.setattr(lab.Lab, "row", row)
+    goal_images.main()
+    md = (tmp_path / "results" / "goal_images.md").read_text()
+    table, later = md.split("rows not on every seed yet", 1)
+    assert "| with progress | 100.0 ± 0.0 | 20.50 ± 0.71 |" in table and "| w/o progress" not in table
+    assert "with progress beats copying the current frame on PSNR" in table  # the reading of the complete rows
+    assert "| w/o progress (seed 0) | 100.0 | 20.00 |" in later
+    saved = json.loads((tmp_path / "results" / "goal_images.json").read_text())
+    assert list(saved["partial_results"]["D"]) == ["w/o progress (seed 0)"]
 
 
 def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypatch) -> None:

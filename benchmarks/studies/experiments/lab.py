@@ -132,6 +132,9 @@ ACT_FLAGS += ["--lerobot-arg=--policy.dim_model=256", "--lerobot-arg=--policy.di
 MAX_STEPS = 150  # control steps per task: `grmg eval`'s default, which every evaluation here uses
 
 
+NOT_COMPARED = "Not compared above: a row enters the tables and their reading once every seed has run it.\n"
+
+
 def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
     """The options every table takes; `rows`: the table is built row by row (`Lab.rows`), so --row
     can pick some of them."""
@@ -274,9 +277,9 @@ def shipped_by_content(argv: list) -> list:
     ]
 
 
-def _short(run: Path) -> str:
-    """A run folder's name without its hash: what the step tables show."""
-    return run.name.rsplit("-", 1)[0]
+def _short(run: Path | str) -> str:
+    """A run folder's name without its hash: what the step tables show (SHIPPED as it is)."""
+    return run if isinstance(run, str) else run.name.rsplit("-", 1)[0]
 
 
 class Lab:
@@ -604,6 +607,16 @@ class Lab:
             row["frames"] += e.frames
         return out
 
+    def sizes_made(self, parts: dict[str, Callable[[], Path]]) -> dict[str, dict]:
+        """`sizes` of each data part (`parts`: name -> the call that makes or finds it), called after a
+        seed's rows so that a run of some rows makes only the data those rows train on; under
+        --table-only a part not made yet is left out, as its rows are."""
+        out = {}
+        for name, part in parts.items():
+            with contextlib.suppress(NotDone):
+                out[name] = self.sizes(part())
+        return out
+
     # -- training ------------------------------------------------------------------------------
 
     def _train_flags(self, steps: int | None, seed: int) -> list[str]:
@@ -797,7 +810,7 @@ class Lab:
         `seed` runs; neither reads the instruction, so they also bound the unseen-instructions runs."""
         return {CEILING: self.chains("expert", seed, name=CEILING), FLOOR: self.chains("random", seed, name=FLOOR)}
 
-    def goal_images(self, goalgen: Path, data: Path, split: str, seed: int, name: str = "") -> dict:
+    def goal_images(self, goalgen: Path | str, data: Path, split: str, seed: int, name: str = "") -> dict:
         argv = [
             "eval",
             "--goal-images",
@@ -817,7 +830,7 @@ class Lab:
         label = f"goal images: {name or _short(goalgen)} on {_short(data)} ({split}), seed {seed}"
         return self._step("eval", label, out, argv)["report"]
 
-    def copy_current(self, goalgen: Path, data: Path, split: str, seed: int) -> dict:
+    def copy_current(self, goalgen: Path | str, data: Path, split: str, seed: int) -> dict:
         """The reference a goal generator must beat: the current frame itself as the goal. `grmg eval
         --goal-images` scores it on exactly the frames it scores the generator on, so this reads it from
         that (cached) evaluation."""
@@ -884,7 +897,7 @@ class Lab:
                 chain_table(
                     chains, {}, where="on D, rows not on every seed yet: the seeds each has", tasks=partial_tasks
                 ),
-                "Not compared above: a row enters the table and its reading once every seed has run it.\n",
+                NOT_COMPARED,
             ]
             if chains
             else []

@@ -57,11 +57,7 @@ def main() -> None:
                 chains[where][label].append(report)
     sections, reading = [], []
     for where in goals:
-        sections.append(
-            tables.markdown_table(f"Goal images, {where}", tables.GOAL_HEADERS, tables.goal_rows(goals[where])).replace(
-                "# ", "## ", 1
-            )
-        )
+        sections.append(tables.goal_table(f"Goal images, {where}", goals[where]))
         sections.append(tables.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
         for metric in ("psnr", "ssim"):
             values = {

@@ -28,7 +28,6 @@ one takes both kinds of partial data away. Writes benchmarks/results/experiments
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
 import lab
@@ -70,20 +69,15 @@ def evaluate(x: lab.Lab, label: str, seed: int) -> tuple[dict, dict | None, floa
 
 
 def data_sizes(x: lab.Lab, seed: int) -> dict[str, dict]:
-    """Episodes and frames of each data part of `seed`, after its rows, so that a run of some rows
-    (`--only SEED --row LABEL`) makes only the data those rows train on; under --table-only a part not
-    made yet is left out, as its rows are."""
-    parts = {
-        "all demos (A-C)": lambda: x.data("full", seed),
-        "10% demos": lambda: tenth(x, seed),
-        "play": lambda: x.data("play", seed),
-        "hand": lambda: x.data("hand", seed),
-    }
-    out = {}
-    for name, part in parts.items():
-        with contextlib.suppress(lab.NotDone):
-            out[name] = x.sizes(part())
-    return out
+    """Episodes and frames of each data part of `seed` that is made (`Lab.sizes_made`)."""
+    return x.sizes_made(
+        {
+            "all demos (A-C)": lambda: x.data("full", seed),
+            "10% demos": lambda: tenth(x, seed),
+            "play": lambda: x.data("play", seed),
+            "hand": lambda: x.data("hand", seed),
+        }
+    )
 
 
 def main() -> None:

@@ -172,6 +172,11 @@ def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
     return out
 
 
+def goal_table(title: str, rows: dict[str, list[dict]]) -> str:
+    """A section's table of goal-image scores (`goal_rows`) under the heading `title`."""
+    return markdown_table(title, GOAL_HEADERS, goal_rows(rows)).replace("# ", "## ", 1)
+
+
 COPY = "copy the current frame (reference)"
 
 
