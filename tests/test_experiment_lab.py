@@ -22,6 +22,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "experiments"))
 import goal_images
 import lab
+import no_action
 import scarcity
 import tables
 from _task_reports import task_report
@@ -311,6 +312,34 @@ def test_table_two_compares_the_rows_every_seed_has_and_lists_the_others_apart(t
     assert list(saved["partial_results"]["D"]) == ["w/o progress (seed 0)"]
 
 
+def test_the_no_action_table_reads_its_complete_rows_and_lists_the_hand_row_one_seed_has(
+    reports, tmp_path, monkeypatch
+) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setitem(tables.LIMITS, "micro", "A probe's scale.")
+    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
+    argv = ["no_action.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
+    monkeypatch.setattr(sys, "argv", argv)
+
+    def row(self, label: str, seed: int, *_):  # the hand row has run on seed 0 only
+        if label == no_action.WITH and seed == 1:
+            self.missing.setdefault(label, []).append(seed)
+            return None
+        scores = {"generated": {"full": {"mse": 100.0, "psnr": 15.0 if label == tables.COPY else 20.0, "ssim": 0.5}}}
+        goal = None if label in no_action.BOUNDS else scores
+        chain = None if label == tables.COPY else reports["random"]
+        return {where: (goal, chain) for where in no_action.WHERE}
+
+    monkeypatch.setattr(lab.Lab, "row", row)
+    no_action.main()
+    md = (tmp_path / "results" / "no_action.md").read_text()
+    table, later = md.split("rows not on every seed yet", 1)
+    assert f"| {no_action.WITHOUT} | 100.0 ± 0.0 | 20.00 ± 0.00 |" in table and f"| {no_action.WITH}" not in table
+    assert f"{no_action.WITHOUT} beats copying the current frame on PSNR" in table
+    assert f"Chains, D, unseen instructions: Measured: {no_action.WITHOUT} " in table  # one learnt row: no order
+    assert f"| {no_action.WITH} (seed 0) | 100.0 | 20.00 |" in later and f"| {no_action.WITH} (seed 0) | 0%" in later
+
+
 def test_an_interrupted_data_step_keeps_the_episodes_it_wrote(tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     x = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=1, work=tmp_path, only=None))
@@ -359,9 +388,9 @@ def test_a_run_of_one_seed_writes_no_table(reports, tmp_path, monkeypatch) -> No
 def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(
     reports, tmp_path, monkeypatch, capsys
 ) -> None:
-    def parse(*argv: str, rows: bool = True) -> argparse.Namespace:
+    def parse(*argv: str) -> argparse.Namespace:
         monkeypatch.setattr(sys, "argv", ["table.py", "--work", str(tmp_path), *argv])
-        return lab.parse_args("probe", rows=rows)
+        return lab.parse_args("probe")
 
     args = parse("--only", "1", "--seeds", "2", "--row", "c", "--row", "a")
     x = lab.Lab("probe", args)
@@ -370,9 +399,8 @@ def test_row_runs_only_the_rows_it_names_of_one_seed_in_the_tables_order(
     with pytest.raises(SystemExit, match="--row 'c' is not a row of this table"):
         x.rows(["a", "b"], 1)
     assert lab.Lab("probe", parse("--only", "0")).rows(["a", "b"], 0) == ["a", "b"]
-    for argv, rows in [(("--row", "a"), True), (("--only", "0", "--row", "a"), False)]:
-        with pytest.raises(SystemExit):  # without --only a table would lose the rows left out; a table without rows
-            parse(*argv, rows=rows)
+    with pytest.raises(SystemExit):  # without --only a table would lose the rows left out
+        parse("--row", "a")
     assert "--row needs --only" in capsys.readouterr().err
     # a row run alone is written up by nothing: no reading that needs the expert and random rows beside it
     x.write_chains("Probe", {"a": [reports["random"]]}, {"a": 1.0}, {})

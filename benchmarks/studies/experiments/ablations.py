@@ -62,7 +62,7 @@ def evaluate(x: lab.Lab, label: str, full, seed: int) -> dict[str, dict | None]:
 
 
 def main() -> None:
-    x = lab.Lab("ablations", lab.parse_args(__doc__, rows=True))
+    x = lab.Lab("ablations", lab.parse_args(__doc__))
     agents = [*PAPER, *([ACT] if x.scale.act_minutes else []), *FIXED]
     results: dict[str, dict[str, list[dict]]] = {part: {k: [] for k in agents} for part in PARTS}
     sizes = {}

@@ -52,7 +52,7 @@ def reading(rows: dict[str, list[dict]], where: str) -> list[str]:
 
 
 def main() -> None:
-    x = lab.Lab("goal_images", lab.parse_args(__doc__, rows=True))
+    x = lab.Lab("goal_images", lab.parse_args(__doc__))
     scored: tuple[dict[str, list[dict]], ...] = ({k: [] for k in [*PAPER, COPY]}, {k: [] for k in [*PAPER, COPY]})
     sizes = {}
     for seed in x.seeds:

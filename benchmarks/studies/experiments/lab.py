@@ -135,9 +135,9 @@ MAX_STEPS = 150  # control steps per task: `grmg eval`'s default, which every ev
 NOT_COMPARED = "Not compared above: a row enters the tables and their reading once every seed has run it.\n"
 
 
-def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
-    """The options every table takes; `rows`: the table is built row by row (`Lab.rows`), so --row
-    can pick some of them."""
+def parse_args(doc: str) -> argparse.Namespace:
+    """The options every table takes. Every table is built row by row (`Lab.rows`), so --row can
+    pick some of them."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scale", choices=sorted(SCALES), default="tiny", help=SCALE_HELP + " (default tiny)")
     p.add_argument("--seeds", type=int, default=1, help="independent repetitions: new data, init and chains")
@@ -164,14 +164,13 @@ def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
         help="run only this seed's steps and write no table (another invocation on the same --work may run "
         "another seed meanwhile); a run without --only then reuses them and writes the table",
     )
-    if rows:
-        p.add_argument(
-            "--row",
-            action="append",
-            metavar="LABEL",
-            help="with --only: run only this row's steps, as the table names it (repeat for several): a "
-            "session too short for the next row in the order can run a later one",
-        )
+    p.add_argument(
+        "--row",
+        action="append",
+        metavar="LABEL",
+        help="with --only: run only this row's steps, as the table names it (repeat for several): a "
+        "session too short for the next row in the order can run a later one",
+    )
     p.add_argument(
         "--from-results",
         action="store_true",
@@ -189,7 +188,7 @@ def parse_args(doc: str, rows: bool = False) -> argparse.Namespace:
     sigterm_as_interrupt()  # a SIGTERM stops it as Ctrl+C does: the running step is told to stop too (`_command`)
     if args.only is not None and args.table_only:
         p.error("--only runs one seed's steps and --table-only runs none: give one of them")
-    if getattr(args, "row", None) and args.only is None:
+    if args.row and args.only is None:
         p.error("--row needs --only: a table written from some rows would leave the others out")
     if args.seeds < 1 or args.workers < 1 or args.threads < 1:
         p.error("--seeds, --workers and --threads must be at least 1")

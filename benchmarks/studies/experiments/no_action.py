@@ -17,58 +17,107 @@ generator is scored
     unseen_instructions.json`, beside the scripted expert (ceiling) and the random agent (floor),
     which ignore the text and so bound both.
 
+The demonstrations-only generator and that policy are Table I's GR-MG when --work is shared (at
+`--scale shipped` its seed 0 is the shipped default), so only the hand row trains a model of its
+own; `--only SEED --row LABEL` runs a seed's rows one at a time.
 Writes benchmarks/results/experiments/no_action.{json,md}.
 """
 
 from __future__ import annotations
 
+import functools
 import json
+from pathlib import Path
 
 import lab
 import tables
 
 WITHOUT, WITH = "demos only", "demos + hand no_action"
+BOUNDS = (tables.CEILING, tables.FLOOR)
+ROWS = [WITHOUT, tables.COPY, *BOUNDS, WITH]  # the cheapest first: only WITH trains a model of its own
+WHERE = ("D", "D, unseen instructions")
 CLAIM = "the paper's claimed direction"
+
+
+def mixed(x: lab.Lab, seed: int) -> Path:
+    """The demonstrations and the hand episodes of `seed` in one folder (hard links to both)."""
+    return x.compose(f"full+hand-s{seed}", [x.data("full", seed), x.data("hand", seed)])
+
+
+def evaluate(x: lab.Lab, label: str, seed: int, unseen: dict[str, str]) -> dict[str, tuple[dict | None, dict | None]]:
+    """A row's (goal-image scores, chains) on D and on D with unseen_instructions.json's phrasings,
+    None where the row has none: the bounds read no instruction and generate no goal, so their
+    chains stand for both; copying the current frame is scored on the frames the generators are,
+    read from the demos-only generator's evaluation (only its image size and goal offset matter)."""
+    if label in BOUNDS:
+        report = x.bounds(seed)[label]
+        return {where: (None, report) for where in WHERE}
+    full, test = x.data("full", seed), x.data("test", seed)
+    tests = dict(zip(WHERE, (test, x.relabelled(test, unseen)), strict=True))
+    goalgen = x.goalgen(mixed(x, seed) if label == WITH else full, seed)
+    if label == tables.COPY:
+        return {where: (x.copy_current(goalgen, folder, "all", seed), None) for where, folder in tests.items()}
+    policy = x.policy(full, seed)
+    return {
+        where: (
+            x.goal_images(goalgen, folder, "all", seed, name=label),
+            x.chains("grmg", seed, policy, goalgen, None if where == "D" else lab.UNSEEN, f"GR-MG, goals from {label}"),
+        )
+        for where, folder in tests.items()
+    }
+
+
+def reading(x: lab.Lab, goals: dict[str, list[dict]], chains: dict[str, list[dict]], where: str) -> list[str]:
+    """The sentences comparing the rows of `where` that every seed has run."""
+    out = []
+    if WITH in goals and WITHOUT in goals:
+        for metric in ("psnr", "ssim"):
+            values = {k: tables.mean_sd([tables.full_frame(e)[metric] for e in goals[k]])[0] for k in (WITH, WITHOUT)}
+            out.append(f"Goal {metric.upper()}, {where}: {tables.ordering(values, [WITH, WITHOUT], 3, CLAIM)}")
+        out.append(f"Paired, {where}: {tables.paired(goals, WITH, WITHOUT)}.")
+    if tables.COPY in goals and len(goals) > 1:
+        out.append(f"Against the reference, {where}: {tables.versus_copy(goals)}")
+    if learnt := [k for k in (WITH, WITHOUT) if k in chains]:
+        out.append(f"Chains, {where}: {x.reading(chains, learnt, CLAIM).split(chr(10))[0]}")
+    return out
 
 
 def main() -> None:
     x = lab.Lab("no_action", lab.parse_args(__doc__))
     unseen = json.loads(lab.UNSEEN.read_text())
-    goals = {where: {k: [] for k in (WITHOUT, WITH, tables.COPY)} for where in ("D", "D, unseen instructions")}
-    chains = {where: {k: [] for k in (WITHOUT, WITH, tables.CEILING, tables.FLOOR)} for where in goals}
+    goals = {where: {k: [] for k in (WITHOUT, WITH, tables.COPY)} for where in WHERE}
+    chains = {where: {k: [] for k in (WITHOUT, WITH, *BOUNDS)} for where in WHERE}
     sizes = {}
     for seed in x.seeds:
-        full, hand, test = x.data("full", seed), x.data("hand", seed), x.data("test", seed)
-        mixed = x.compose(f"full+hand-s{seed}", [full, hand])
-        tests = {"D": test, "D, unseen instructions": x.relabelled(test, unseen)}
-        sizes[seed] = {"demos (A-C)": x.sizes(full), "demos + hand": x.sizes(mixed), "test (D)": x.sizes(test)}
-        policy = x.policy(full, seed)
-        for label, data in ((WITHOUT, full), (WITH, mixed)):
-            goalgen = x.goalgen(data, seed)
-            for where, folder in tests.items():
-                goals[where][label].append(x.goal_images(goalgen, folder, "all", seed, name=label))
-                words = lab.UNSEEN if where != "D" else None
-                name = f"GR-MG, goals from {label}"
-                chains[where][label].append(x.chains("grmg", seed, policy, goalgen, instructions=words, name=name))
-        for where, folder in tests.items():  # goalgen: either run serves, only its image size and offset are used
-            goals[where][tables.COPY].append(x.copy_current(goalgen, folder, "all", seed))
-        for label, report in x.bounds(seed).items():
-            for where in chains:
-                chains[where][label].append(report)
-    sections, reading = [], []
-    for where in goals:
-        sections.append(tables.goal_table(f"Goal images, {where}", goals[where]))
-        sections.append(tables.chain_table(chains[where], {}, where=f"on {where}, GR-MG with each goal generator"))
-        for metric in ("psnr", "ssim"):
-            values = {
-                k: tables.mean_sd([tables.full_frame(e)[metric] for e in goals[where][k]])[0] for k in (WITH, WITHOUT)
+        for label in x.rows(ROWS, seed):
+            if done := x.row(label, seed, evaluate, x, label, seed, unseen):
+                for where, (scores, report) in done.items():
+                    if scores is not None:
+                        goals[where][label].append(scores)
+                    if report is not None:
+                        chains[where][label].append(report)
+        if x.only is None:
+            parts = {
+                "demos (A-C)": functools.partial(x.data, "full", seed),
+                "demos + hand": functools.partial(mixed, x, seed),
+                "test (D)": functools.partial(x.data, "test", seed),
             }
-            order = tables.ordering(values, [WITH, WITHOUT], digits=3, whose=CLAIM)
-            reading.append(f"- Goal {metric.upper()}, {where}: {order}")
-        reading.append(f"- Paired, {where}: {tables.paired(goals[where], WITH, WITHOUT)}.")
-        reading.append(f"- Against the reference, {where}: {tables.versus_copy(goals[where])}")
-        first = x.reading(chains[where], [WITH, WITHOUT], CLAIM).split("\n")[0]
-        reading.append(f"- Chains, {where}: {first}")
+            sizes[seed] = x.sizes_made(parts)
+    sections, said, later = [], [], []
+    for where in WHERE:
+        scored, run = x.complete(goals[where]), x.complete(chains[where])
+        if scored:
+            sections.append(tables.goal_table(f"Goal images, {where}", scored))
+        sections.append(tables.chain_table(run, {}, where=f"on {where}, GR-MG with each goal generator"))
+        said += reading(x, scored, run, where)
+        if partial := x.partial(goals[where]):
+            later.append(
+                tables.goal_table(f"Goal images, {where}, rows not on every seed yet: the seeds each has", partial)
+            )
+        if partial := x.partial(chains[where]):
+            later.append(
+                tables.chain_table(partial, {}, where=f"on {where}, rows not on every seed yet: the seeds each has")
+            )
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",
         [
@@ -76,14 +125,32 @@ def main() -> None:
             "The paper reports no number for this comparison on CALVIN (it has no action-free data); "
             "its claim is the direction: action-free data helps the goal generator generalise.\n",
             "## Reading\n",
-            "\n".join(reading) + "\n",
+            "\n".join(f"- {r}" for r in said) + "\n" if said else "No two rows have run on every seed yet.\n",
             "What limits it: "
             + x.goal_limits()
             + " The hand episodes show the same tasks in the same scenes from a body "
             "that looks different (a gripper with no arm), so with this little data they may as easily blur what "
             "the arm looks like as help the generator generalise.\n",
+            *([*later, lab.NOT_COMPARED] if later else []),
         ],
-        {"data": sizes, "unseen_instructions": unseen, "results": {"goal_images": goals, "chains": chains}},
+        {
+            "data": sizes,
+            "unseen_instructions": unseen,
+            "results": {
+                "goal_images": {w: x.complete(goals[w]) for w in WHERE},
+                "chains": {w: x.complete(chains[w]) for w in WHERE},
+            },
+            **(
+                {
+                    "partial_results": {
+                        "goal_images": {w: x.partial(goals[w]) for w in WHERE},
+                        "chains": {w: x.partial(chains[w]) for w in WHERE},
+                    }
+                }
+                if later
+                else {}
+            ),
+        },
     )
 
 

@@ -81,7 +81,7 @@ def data_sizes(x: lab.Lab, seed: int) -> dict[str, dict]:
 
 
 def main() -> None:
-    x = lab.Lab("scarcity", lab.parse_args(__doc__, rows=True))
+    x = lab.Lab("scarcity", lab.parse_args(__doc__))
     chains: dict[str, list[dict]] = {k: [] for k in [*PAPER, TEXT_ONLY, *BOUNDS]}
     singles: dict[str, list[dict]] = {k: [] for k in chains}
     losses: dict[str, list[float | None]] = {k: [] for k in [*PAPER, TEXT_ONLY]}
