@@ -68,7 +68,7 @@ def main() -> None:
     paper = ", ".join(f"{k} PSNR {p:.2f} / SSIM {s:.3f}" for k, (p, s) in PAPER.items())
     said = [*reading(held, "held-out A-C"), *reading(on_d, "D")]
     partial = [
-        tables.goal_table(f"{title}, rows not on every seed yet: the seeds each has", rows)
+        tables.goal_table(f"{title}, {lab.LATER}", rows)
         for title, rows in zip(WHERE, later.values(), strict=True)
         if rows
     ]
@@ -78,7 +78,7 @@ def main() -> None:
             *(tables.goal_table(title, rows) for title, rows in zip(WHERE, (held, on_d), strict=True) if rows),
             f"Paper (CALVIN): {paper}.\n",
             "## Reading\n",
-            "\n".join(f"- {r}" for r in said) + "\n" if said else "No two rows have run on every seed yet.\n",
+            tables.bullets(said),
             "What limits it: " + x.goal_limits() + "\n",
             *([*partial, lab.NOT_COMPARED] if partial else []),
         ],

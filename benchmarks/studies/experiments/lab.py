@@ -132,6 +132,7 @@ ACT_FLAGS += ["--lerobot-arg=--policy.dim_model=256", "--lerobot-arg=--policy.di
 MAX_STEPS = 150  # control steps per task: `grmg eval`'s default, which every evaluation here uses
 
 
+LATER = "rows not on every seed yet: the seeds each has"  # the tables of the rows `Lab.partial` gives
 NOT_COMPARED = "Not compared above: a row enters the tables and their reading once every seed has run it.\n"
 
 
@@ -893,9 +894,7 @@ class Lab:
         chains, partial_tasks = partial
         later = (
             [
-                chain_table(
-                    chains, {}, where="on D, rows not on every seed yet: the seeds each has", tasks=partial_tasks
-                ),
+                chain_table(chains, {}, where=f"on D, {LATER}", tasks=partial_tasks),
                 NOT_COMPARED,
             ]
             if chains

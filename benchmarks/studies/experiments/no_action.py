@@ -111,13 +111,9 @@ def main() -> None:
         sections.append(tables.chain_table(run, {}, where=f"on {where}, GR-MG with each goal generator"))
         said += reading(x, scored, run, where)
         if partial := x.partial(goals[where]):
-            later.append(
-                tables.goal_table(f"Goal images, {where}, rows not on every seed yet: the seeds each has", partial)
-            )
+            later.append(tables.goal_table(f"Goal images, {where}, {lab.LATER}", partial))
         if partial := x.partial(chains[where]):
-            later.append(
-                tables.chain_table(partial, {}, where=f"on {where}, rows not on every seed yet: the seeds each has")
-            )
+            later.append(tables.chain_table(partial, {}, where=f"on {where}, {lab.LATER}"))
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",
         [
@@ -125,7 +121,7 @@ def main() -> None:
             "The paper reports no number for this comparison on CALVIN (it has no action-free data); "
             "its claim is the direction: action-free data helps the goal generator generalise.\n",
             "## Reading\n",
-            "\n".join(f"- {r}" for r in said) + "\n" if said else "No two rows have run on every seed yet.\n",
+            tables.bullets(said),
             "What limits it: "
             + x.goal_limits()
             + " The hand episodes show the same tasks in the same scenes from a body "

@@ -172,6 +172,11 @@ def goal_rows(rows: dict[str, list[dict]]) -> list[list[str]]:
     return out
 
 
+def bullets(sentences: list[str]) -> str:
+    """A reading's sentences as a list, or what to say when no two rows can be compared yet."""
+    return "\n".join(f"- {r}" for r in sentences) + "\n" if sentences else "No two rows have run on every seed yet.\n"
+
+
 def goal_table(title: str, rows: dict[str, list[dict]]) -> str:
     """A section's table of goal-image scores (`goal_rows`) under the heading `title`."""
     return markdown_table(title, GOAL_HEADERS, goal_rows(rows)).replace("# ", "## ", 1)
