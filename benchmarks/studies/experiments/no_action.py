@@ -103,17 +103,20 @@ def main() -> None:
                 "test (D)": functools.partial(x.data, "test", seed),
             }
             sizes[seed] = x.sizes_made(parts)
+    by_part = {"goal_images": goals, "chains": chains}
+    complete = {part: {w: x.complete(rows[w]) for w in WHERE} for part, rows in by_part.items()}
+    partial = {part: {w: x.partial(rows[w]) for w in WHERE} for part, rows in by_part.items()}
     sections, said, later = [], [], []
     for where in WHERE:
-        scored, run = x.complete(goals[where]), x.complete(chains[where])
+        scored, run = complete["goal_images"][where], complete["chains"][where]
         if scored:
             sections.append(tables.goal_table(f"Goal images, {where}", scored))
         sections.append(tables.chain_table(run, {}, where=f"on {where}, GR-MG with each goal generator"))
         said += reading(x, scored, run, where)
-        if partial := x.partial(goals[where]):
-            later.append(tables.goal_table(f"Goal images, {where}, {lab.LATER}", partial))
-        if partial := x.partial(chains[where]):
-            later.append(tables.chain_table(partial, {}, where=f"on {where}, {lab.LATER}"))
+        if rows := partial["goal_images"][where]:
+            later.append(tables.goal_table(f"Goal images, {where}, {lab.LATER}", rows))
+        if rows := partial["chains"][where]:
+            later.append(tables.chain_table(rows, {}, where=f"on {where}, {lab.LATER}"))
     x.write(
         "Data without actions: goal generator with and without hand no_action episodes",
         [
@@ -132,20 +135,8 @@ def main() -> None:
         {
             "data": sizes,
             "unseen_instructions": unseen,
-            "results": {
-                "goal_images": {w: x.complete(goals[w]) for w in WHERE},
-                "chains": {w: x.complete(chains[w]) for w in WHERE},
-            },
-            **(
-                {
-                    "partial_results": {
-                        "goal_images": {w: x.partial(goals[w]) for w in WHERE},
-                        "chains": {w: x.partial(chains[w]) for w in WHERE},
-                    }
-                }
-                if later
-                else {}
-            ),
+            "results": complete,
+            **({"partial_results": partial} if later else {}),
         },
     )
 
