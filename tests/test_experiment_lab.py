@@ -267,44 +267,47 @@ def test_scarcitys_table_sizes_the_data_made_so_far_and_a_row_makes_only_its_own
     assert made == [scarcity.TEXT_ONLY] and not list(tmp_path.glob("data/play-*")) + list(tmp_path.glob("data/hand-*"))
 
 
-def test_scarcitys_table_shows_a_row_one_seed_has_run_beside_the_complete_ones(reports, tmp_path, monkeypatch) -> None:
+def _table_from_rows(module, ran, tmp_path: Path, monkeypatch) -> tuple[str, str]:
+    """`module`'s table written by --table-only on two MICRO seeds, each row's result on a seed
+    given by `ran(label, seed)` (None: not run there yet): its Markdown before the rows not on every
+    seed yet, and from them on."""
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    monkeypatch.setitem(tables.LIMITS, "micro", "A probe's scale.")
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
-    argv = ["scarcity.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
+    argv = [f"{module.__name__}.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
     monkeypatch.setattr(sys, "argv", argv)
 
-    def row(self, label: str, seed: int, *_):  # the random agent on every seed; the text-only row on seed 0
-        if label == tables.FLOOR or (label == scarcity.TEXT_ONLY and seed == 0):
-            return reports["random"], None, 0.25
-        self.missing.setdefault(label, []).append(seed)
-        return None
+    def row(self, label: str, seed: int, *_):
+        if (done := ran(label, seed)) is None:
+            self.missing.setdefault(label, []).append(seed)
+        return done
 
     monkeypatch.setattr(lab.Lab, "row", row)
-    scarcity.main()
-    table, later = (tmp_path / "results" / "scarcity.md").read_text().split("rows not on every seed yet")
+    module.main()
+    table, later = (tmp_path / "results" / f"{module.__name__}.md").read_text().split(lab.LATER, 1)
+    return table, later
+
+
+def test_scarcitys_table_shows_a_row_one_seed_has_run_beside_the_complete_ones(reports, tmp_path, monkeypatch) -> None:
+    def ran(label: str, seed: int):  # the random agent on every seed; the text-only row on seed 0
+        if label == tables.FLOOR or (label == scarcity.TEXT_ONLY and seed == 0):
+            return reports["random"], None, 0.25
+        return None
+
+    table, later = _table_from_rows(scarcity, ran, tmp_path, monkeypatch)
     assert f"| {tables.FLOOR} |" in table and scarcity.TEXT_ONLY not in table
     assert f"| {scarcity.TEXT_ONLY} (seed 0) |" in later
 
 
 def test_table_two_compares_the_rows_every_seed_has_and_lists_the_others_apart(tmp_path, monkeypatch) -> None:
-    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
-    monkeypatch.setitem(tables.LIMITS, "micro", "A probe's scale.")
-    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
-    argv = ["goal_images.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
-    monkeypatch.setattr(sys, "argv", argv)
-
-    def row(self, label: str, seed: int, *_):  # w/o progress has run on seed 0 only
+    def ran(label: str, seed: int):  # w/o progress has run on seed 0 only
         if label == "w/o progress" and seed == 1:
-            self.missing.setdefault(label, []).append(seed)
             return None
         psnr = 15.0 if label == goal_images.COPY else 20.0 + seed
         scores = {"generated": {"full": {"mse": 100.0, "psnr": psnr, "ssim": 0.5}}}
         return scores, scores
 
-    monkeypatch.setattr(lab.Lab, "row", row)
-    goal_images.main()
-    md = (tmp_path / "results" / "goal_images.md").read_text()
-    table, later = md.split("rows not on every seed yet", 1)
+    table, later = _table_from_rows(goal_images, ran, tmp_path, monkeypatch)
     assert "| with progress | 100.0 ± 0.0 | 20.50 ± 0.71 |" in table and "| w/o progress" not in table
     assert "with progress beats copying the current frame on PSNR" in table  # the reading of the complete rows
     assert "| w/o progress (seed 0) | 100.0 | 20.00 |" in later
@@ -315,25 +318,15 @@ def test_table_two_compares_the_rows_every_seed_has_and_lists_the_others_apart(t
 def test_the_no_action_table_reads_its_complete_rows_and_lists_the_hand_row_one_seed_has(
     reports, tmp_path, monkeypatch
 ) -> None:
-    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
-    monkeypatch.setitem(tables.LIMITS, "micro", "A probe's scale.")
-    monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")
-    argv = ["no_action.py", "--scale", "micro", "--seeds", "2", "--work", str(tmp_path / "w"), "--table-only"]
-    monkeypatch.setattr(sys, "argv", argv)
-
-    def row(self, label: str, seed: int, *_):  # the hand row has run on seed 0 only
+    def ran(label: str, seed: int):  # the hand row has run on seed 0 only
         if label == no_action.WITH and seed == 1:
-            self.missing.setdefault(label, []).append(seed)
             return None
         scores = {"generated": {"full": {"mse": 100.0, "psnr": 15.0 if label == tables.COPY else 20.0, "ssim": 0.5}}}
         goal = None if label in no_action.BOUNDS else scores
         chain = None if label == tables.COPY else reports["random"]
         return {where: (goal, chain) for where in no_action.WHERE}
 
-    monkeypatch.setattr(lab.Lab, "row", row)
-    no_action.main()
-    md = (tmp_path / "results" / "no_action.md").read_text()
-    table, later = md.split("rows not on every seed yet", 1)
+    table, later = _table_from_rows(no_action, ran, tmp_path, monkeypatch)
     assert f"| {no_action.WITHOUT} | 100.0 ± 0.0 | 20.00 ± 0.00 |" in table and f"| {no_action.WITH}" not in table
     assert f"{no_action.WITHOUT} beats copying the current frame on PSNR" in table
     assert f"Chains, D, unseen instructions: Measured: {no_action.WITHOUT} " in table  # one learnt row: no order
