@@ -78,6 +78,8 @@ def test_tables_and_ordering(reports) -> None:
     assert "It matches" in tables.ordering({"a": 2.0, "b": 1.0}, ["a", "b"])
     assert "does not match" in tables.ordering({"a": 1.0, "b": 2.0}, ["a", "b"])
     assert "cannot show" in tables.ordering({"a": 0.0, "b": 0.0}, ["a", "b"])
+    assert "cannot show" in tables.ordering({"a": 0.9091, "b": 0.9094}, ["a", "b"], digits=3)  # level as printed
+    assert "does not match" in tables.ordering({"a": 0.9091, "b": 0.9094}, ["a", "b"], digits=4)
     assert "One row alone" in tables.ordering({"a": 1.0, "b": 2.0}, ["a"])
 
 

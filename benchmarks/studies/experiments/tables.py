@@ -215,14 +215,15 @@ def versus_copy(rows: dict[str, list[dict]]) -> str:
 
 
 def ordering(values: dict[str, float], expected: list[str], digits: int = 2, whose: str = "the paper's order") -> str:
-    """Whether `values` fall in the paper's order `expected` (best first), said in a sentence."""
+    """Whether `values` fall in the paper's order `expected` (best first), said in a sentence. Values are
+    compared as printed (to `digits`), so two rows the sentence lists as equal are level, never out of order."""
     got = sorted(values, key=lambda k: -values[k])
     listed = ", ".join(f"{k} {values[k]:.{digits}f}" for k in got)
     if len(expected) < 2:  # a table built over sessions, one of its rows in so far
         return f"Measured: {listed}. One row alone has no order to hold against {whose}."
-    ranked = [values[k] for k in expected]
+    ranked = [round(values[k], digits) for k in expected]
     if len(set(ranked)) == 1:
-        verdict = "cannot show"  # all tied: no order to compare
+        verdict = "cannot show"  # all level as printed: no order to compare
     elif all(a > b for a, b in itertools.pairwise(ranked)):
         verdict = "matches"
     else:
