@@ -460,6 +460,11 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     part = again.compose("part", [moved])  # a step not recorded yet needs it: it is made now, then used
     assert len(list(moved.glob("*.mcap"))) == 2 and len(list(part.glob("*.mcap"))) == 2
     assert [st["reused"] for st in again.steps] == [True, False, False]  # the data made again, then the links
+    again.write("Probe", ["text"], {"results": {"random": [report]}})
+    lab.Lab("probe", _micro(tmp_path / "d", from_results=True))
+    links = json.loads(part.with_name(part.name + ".done.json").read_text().replace(str(tmp_path / "b"), "D"))
+    restored = json.loads((tmp_path / "d" / "data" / (part.name + ".done.json")).read_text())
+    assert "command" not in restored and "command" not in links and restored["label"] == links["label"]
 
 
 def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_path, monkeypatch, capsys) -> None:

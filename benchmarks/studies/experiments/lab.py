@@ -339,9 +339,10 @@ class Lab:
                 out.parent.mkdir(parents=True, exist_ok=True)
                 if st["kind"] == "eval":
                     _write(out, st["report"])
-                command = [renamed.get(a, a) for a in st.get("command", [])]
                 keep = {k: v for k, v in st.items() if k != "reused"}
-                _write(marker, {**keep, "command": command, "hashed": hashed, "out": str(out), "restored": table.name})
+                if "command" in st:  # a step made in-process (`make`: links) has none
+                    keep["command"] = [renamed.get(a, a) for a in st["command"]]
+                _write(marker, {**keep, "hashed": hashed, "out": str(out), "restored": table.name})
                 count += 1
         return count
 
