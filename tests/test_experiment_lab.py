@@ -467,6 +467,13 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     assert "command" not in restored and "command" not in links and restored["label"] == links["label"]
 
 
+def test_an_evaluation_run_at_more_workers_is_the_same_step(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    report = lab.Lab("probe", _micro(tmp_path)).chains("random", 0)
+    two = lab.Lab("probe", argparse.Namespace(scale="micro", seeds=1, workers=2, work=tmp_path, only=None))
+    assert two.chains("random", 0) == report and two.steps[-1]["reused"]  # found, not run again
+
+
 def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")

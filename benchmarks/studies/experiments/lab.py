@@ -309,7 +309,13 @@ class Lab:
     def key(self, hashed: list) -> str:
         """The hash in a step's name: of what defines the step (its command), with paths in the work
         folder written from WORK and files of the checkout by their path in it, so that a step recorded
-        in another work folder or checkout matches."""
+        in another work folder or checkout matches. A `grmg eval`'s `--workers N` is left out: how many
+        processes run the chains does not change its report, so a row evaluated at two workers and a
+        table written at one find the same step. (The ACT script keeps it: its training folder was
+        named with it.)"""
+        if hashed[:1] == ["eval"] and "--workers" in hashed:
+            i = hashed.index("--workers")
+            hashed = hashed[:i] + hashed[i + 2 :]
         here = moved(hashed, {str(self.work): "WORK", str(ROOT): "."})
         return hashlib.sha1(json.dumps(here).encode()).hexdigest()[:10]
 
