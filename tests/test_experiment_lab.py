@@ -474,6 +474,16 @@ def test_an_evaluation_run_at_more_workers_is_the_same_step(tmp_path, monkeypatc
     assert two.chains("random", 0) == report and two.steps[-1]["reused"]  # found, not run again
 
 
+def test_a_step_records_the_checkout_s_files_by_their_path_in_it(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(lab.SCALES, "micro", MICRO)
+    x = lab.Lab("probe", _micro(tmp_path))
+    x.chains("random", 0, instructions=lab.UNSEEN)
+    done = json.loads(next((tmp_path / "evals").glob("*.done.json")).read_text())
+    unseen = str(lab.UNSEEN.relative_to(lab.ROOT))
+    assert unseen in done["hashed"] and unseen in done["command"] and str(lab.ROOT) not in json.dumps(done)
+    assert lab.Lab("probe", _micro(tmp_path)).chains("random", 0, instructions=lab.UNSEEN) == done["report"]
+
+
 def test_a_lab_names_the_recorded_steps_whose_output_it_would_make_again(tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.setitem(lab.SCALES, "micro", MICRO)
     monkeypatch.setattr(lab, "RESULTS", tmp_path / "results")

@@ -461,6 +461,9 @@ class Lab:
             **({"sizes": self.sizes(out)} if kind == "data" else {}),
             **({"report": self._report(out)} if kind == "eval" else {}),
         }
+        # files of this checkout by their path in it (commands run from its root): a table written from
+        # another checkout then records no path of this one
+        done = moved(done, {str(self.work): str(self.work), str(ROOT): "."})
         _write(marker, done)
         self.steps.append({**done, "reused": False})
         print(f"[{self.name}] {label}: {wall:.0f} s", flush=True)
