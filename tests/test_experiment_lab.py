@@ -462,7 +462,7 @@ def test_a_table_goes_on_in_another_work_folder_from_the_steps_it_recorded(tmp_p
     assert [st["reused"] for st in again.steps] == [True, False, False]  # the data made again, then the links
     again.write("Probe", ["text"], {"results": {"random": [report]}})
     lab.Lab("probe", _micro(tmp_path / "d", from_results=True))
-    links = json.loads(part.with_name(part.name + ".done.json").read_text().replace(str(tmp_path / "b"), "D"))
+    links = json.loads(part.with_name(part.name + ".done.json").read_text())
     restored = json.loads((tmp_path / "d" / "data" / (part.name + ".done.json")).read_text())
     assert "command" not in restored and "command" not in links and restored["label"] == links["label"]
 
