@@ -85,6 +85,13 @@ def moved(data: object, moves: dict[str, str]) -> object:
     return data
 
 
+def without_workers(words: list) -> list:
+    """A command's words less its ``--workers N``: how many processes run an evaluation does not
+    change its report, so two commands that differ only there are the same evaluation."""
+    i = words.index("--workers") if "--workers" in words else len(words)
+    return words[:i] + words[i + 2 :]
+
+
 def settings(args: argparse.Namespace) -> dict[str, object]:
     """The options a result was measured with, JSON-ready: paths as ``shown`` strings (a checkpoint
     named like ``default`` stays as it is)."""

@@ -34,6 +34,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # this checkout's grmg, which its `grmg eval` commands run (cwd=ROOT)
+sys.path.insert(0, str(ROOT / "benchmarks"))  # the shared report.py
+from report import without_workers  # noqa: E402
+
 from grmg.evaluation.tasks import interval_text, paired_difference  # noqa: E402
 
 GOAL_SOURCES = {"grmg": "generated", "oracle": "oracle", "copy": "copy", "blank": "blank"}
@@ -52,13 +55,6 @@ def eval_args(agent: str, mode: str, variant: str, args: argparse.Namespace) -> 
     return cmd
 
 
-def without_workers(command: str) -> list[str]:
-    """A command's words less its ``--workers N``, which does not change a report."""
-    words = command.split()
-    i = words.index("--workers") if "--workers" in words else len(words)
-    return words[:i] + words[i + 2 :]
-
-
 def run(cmd: list[str], out: Path) -> dict:
     """The report at ``out``, running the command first unless a previous run left it. A report left
     by another command (other seeds, tasks, resets or models in the same work folder) is refused,
@@ -67,7 +63,7 @@ def run(cmd: list[str], out: Path) -> dict:
     if out.exists():
         report = json.loads(out.read_text())
         left = report.get("command", "")
-        if without_workers(left) != without_workers(command):
+        if without_workers(left.split()) != without_workers(command.split()):
             raise SystemExit(f"{out} holds the report of another command ({left}); give another --work")
         return report
     tmp = out.with_suffix(".partial.json")

@@ -53,7 +53,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))  # this checkout's grmg, not another install's
 sys.path.insert(0, str(ROOT / "benchmarks"))  # the shared report.py
-from report import moved, portable  # noqa: E402
+from report import moved, portable, without_workers  # noqa: E402
 from tables import (  # noqa: E402  (this folder's table module)
     CEILING,
     FLOOR,
@@ -313,9 +313,8 @@ class Lab:
         processes run the chains does not change its report, so a row evaluated at two workers and a
         table written at one find the same step. (The ACT script keeps it: its training folder was
         named with it.)"""
-        if hashed[:1] == ["eval"] and "--workers" in hashed:
-            i = hashed.index("--workers")
-            hashed = hashed[:i] + hashed[i + 2 :]
+        if hashed[:1] == ["eval"]:
+            hashed = without_workers(hashed)
         here = moved(hashed, {str(self.work): "WORK", str(ROOT): "."})
         return hashlib.sha1(json.dumps(here).encode()).hexdigest()[:10]
 
@@ -461,8 +460,9 @@ class Lab:
             **({"sizes": self.sizes(out)} if kind == "data" else {}),
             **({"report": self._report(out)} if kind == "eval" else {}),
         }
-        # files of this checkout by their path in it (commands run from its root): a table written from
-        # another checkout then records no path of this one
+        # files of this checkout by their path in it (commands run from its root), the work folder as it
+        # is even where it lies inside the checkout: a table written from another checkout then
+        # records no path of this one
         done = moved(done, {str(self.work): str(self.work), str(ROOT): "."})
         _write(marker, done)
         self.steps.append({**done, "reused": False})
