@@ -85,7 +85,7 @@ def moved(data: object, moves: dict[str, str]) -> object:
     return data
 
 
-def without_workers(words: list) -> list:
+def without_workers(words: list[str]) -> list[str]:
     """A command's words less its ``--workers N``: how many processes run an evaluation does not
     change its report, so two commands that differ only there are the same evaluation."""
     i = words.index("--workers") if "--workers" in words else len(words)
